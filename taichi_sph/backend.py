@@ -1,0 +1,66 @@
+"""Choosing and starting the Taichi backend. Nothing here runs at import time.
+
+``ti.init(arch=ti.gpu)`` segfaults on a headless machine without a GPU (its OpenGL probe),
+so a GPU request is turned into an explicit list of GPU backends, which Taichi tries in
+order and, when none works, falls back from to the CPU; we warn when that happens.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no network access from `import taichi`
+
+ARCHES = ("cpu", "gpu", "cuda", "vulkan", "metal")
+_started: dict | None = None
+
+
+class BackendError(RuntimeError):
+    pass
+
+
+def _arch_list(ti, arch: str):
+    table = {"cpu": [ti.cpu], "cuda": [ti.cuda], "vulkan": [ti.vulkan], "metal": [ti.metal],
+             "gpu": [ti.cuda, ti.vulkan, ti.metal]}
+    return table[arch]
+
+
+def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
+         debug: bool = False, quiet: bool = True) -> dict:
+    """Start Taichi once per process; return a dict describing what actually runs.
+
+    Calling it again with the same arguments is a no-op; with different ones it restarts
+    Taichi (fields and kernels of the old runtime become invalid).
+    """
+    global _started
+    if arch not in ARCHES:
+        raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(ARCHES)}")
+    if precision not in ("f32", "f64"):
+        raise BackendError(f"unknown precision {precision!r}; choose f32 or f64")
+    key = (arch, precision, threads, debug)
+    if _started is not None and _started["key"] == key:
+        return _started
+    import taichi as ti
+
+    kwargs = dict(default_fp=ti.f64 if precision == "f64" else ti.f32, default_ip=ti.i32,
+                  debug=debug, offline_cache=True)
+    if quiet:
+        kwargs["log_level"] = ti.WARN
+    if threads:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    arches = _arch_list(ti, arch)
+    ti.init(arch=arches if len(arches) > 1 or arch != "cpu" else arches[0], **kwargs)
+    actual = ti.lang.impl.current_cfg().arch
+    name = str(actual).split(".")[-1]
+    if arch != "cpu" and actual == ti.x64 or arch != "cpu" and actual == ti.arm64:
+        warnings.warn(f"--arch {arch}: no such GPU backend works here; running on the CPU", stacklevel=2)
+    if precision == "f64" and name in ("metal", "vulkan"):
+        warnings.warn(f"{name} may not support f64 on this device", stacklevel=2)
+    _started = {"key": key, "arch": name, "requested": arch, "precision": precision,
+                "threads": threads or os.cpu_count(), "taichi_version": ti.__version__,
+                "is_cpu": actual in (ti.x64, ti.arm64)}
+    return _started
+
+
+def default_arch() -> str:
+    return "cpu"

@@ -1,0 +1,173 @@
+"""Uniform neighbour grid: count per cell, exclusive prefix sum, counting sort.
+
+Cells are squares of the kernel support R h, numbered row by row (x fastest), with one
+padding ring so that the 3 x 3 stencil of an interior cell never leaves the grid. After the
+sort the particles of one grid row lie contiguously in memory, so the three cells of a
+stencil row are one index range ``[start[c - 1], start[c + 2])``.
+
+Particles outside the domain box are put in an extra bucket after the last cell (so no
+stencil ever sees them), marked ``GONE``, and counted in ``n_out``: never dropped silently.
+
+The scan is our own (``ti.algorithms.PrefixSumExecutor`` refuses the CPU backend): each
+row is summed by one thread, the row totals are scanned serially, and the offsets added back
+in parallel. On the CPU the counting pass runs serially, which keeps the order inside a cell
+stable and every run bit-for-bit reproducible; on a GPU it is parallel (atomic slots), so
+sums are reproducible only to round-off there.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from .scene import Domain
+
+FLUID, WALL, GONE = 0, 1, 2  # particle kinds
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    x0: float      # lower-left corner of cell (0, 0), m
+    y0: float
+    cell: float    # cell size = support radius, m
+    ncx: int
+    ncy: int
+    # the box a particle may occupy (inside the padding ring)
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+
+    @property
+    def ncells(self) -> int:
+        return self.ncx * self.ncy
+
+    @classmethod
+    def for_domain(cls, domain: Domain, support: float) -> "GridSpec":
+        # cell index of a point in the box runs from 1 to floor(extent / cell) + 1, so one
+        # more cell on each side keeps every stencil inside the grid
+        ncx = int(math.floor((domain.xmax - domain.xmin) / support)) + 3
+        ncy = int(math.floor((domain.ymax - domain.ymin) / support)) + 3
+        return cls(x0=domain.xmin - support, y0=domain.ymin - support, cell=support, ncx=ncx,
+                   ncy=ncy, xmin=domain.xmin, xmax=domain.xmax, ymin=domain.ymin, ymax=domain.ymax)
+
+
+@ti.func
+def cell_xy(p, x0, y0, inv_cell):
+    return ti.cast(ti.floor((p[0] - x0) * inv_cell), ti.i32), ti.cast(ti.floor((p[1] - y0) * inv_cell), ti.i32)
+
+
+@ti.kernel
+def count_cells(x: ti.types.ndarray(), kind: ti.types.ndarray(), cell_of: ti.types.ndarray(),
+                rank: ti.types.ndarray(), count: ti.types.ndarray(), n_out: ti.types.ndarray(),
+                x0: float, y0: float, inv_cell: float, ncx: ti.i32,
+                xmin: float, xmax: float, ymin: float, ymax: float, serial: ti.template()):
+    for c in range(count.shape[0]):
+        count[c] = 0
+    ti.loop_config(serialize=serial)
+    for i in range(x.shape[0]):
+        parked = count.shape[0] - 1
+        c = parked
+        if kind[i] != GONE:
+            p = x[i]
+            ok = p[0] >= xmin and p[0] <= xmax and p[1] >= ymin and p[1] <= ymax
+            ok = ok and not (ti.math.isnan(p[0]) or ti.math.isnan(p[1]))
+            if ok:
+                cx, cy = cell_xy(p, x0, y0, inv_cell)
+                c = cy * ncx + cx
+            else:
+                kind[i] = GONE
+                ti.atomic_add(n_out[0], 1)
+        cell_of[i] = c
+        rank[i] = ti.atomic_add(count[c], 1)
+
+
+@ti.kernel
+def exclusive_scan(count: ti.types.ndarray(), start: ti.types.ndarray(), row_sum: ti.types.ndarray(),
+                   ncx: ti.i32, ncy: ti.i32):
+    """start[c] = sum of count[:c] for c in 0..ncells+1 (the parked bucket is the last cell)."""
+    for r in range(ncy):                       # each row by one thread
+        s = 0
+        for cx in range(ncx):
+            c = r * ncx + cx
+            start[c] = s
+            s += count[c]
+        row_sum[r] = s
+    ti.loop_config(serialize=True)
+    for _ in range(1):                         # the row offsets, serially (ncy is small)
+        s = 0
+        for r in range(ncy):
+            t = row_sum[r]
+            row_sum[r] = s
+            s += t
+        ncells = ncx * ncy
+        start[ncells] = s                      # the parked bucket begins after the last cell
+        start[ncells + 1] = s + count[ncells]
+    for c in range(ncx * ncy):
+        start[c] += row_sum[c // ncx]
+
+
+@ti.kernel
+def destinations(cell_of: ti.types.ndarray(), rank: ti.types.ndarray(), start: ti.types.ndarray(),
+                 dest: ti.types.ndarray()):
+    for i in range(cell_of.shape[0]):
+        dest[i] = start[cell_of[i]] + rank[i]
+
+
+@ti.kernel
+def permute_vec(dest: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types.ndarray()):
+    for i in range(dest.shape[0]):
+        dst[dest[i]] = src[i]
+
+
+class Grid:
+    """The grid arrays for one scene; ``sort(state)`` reorders a state by cell."""
+
+    def __init__(self, spec: GridSpec, n: int, serial: bool):
+        self.spec = spec
+        self.n = n
+        self.serial = serial
+        nc = spec.ncells
+        self.count = ti.ndarray(ti.i32, nc + 1)
+        self.start = ti.ndarray(ti.i32, nc + 2)
+        self.row_sum = ti.ndarray(ti.i32, spec.ncy)
+        self.cell_of = ti.ndarray(ti.i32, n)
+        self.rank = ti.ndarray(ti.i32, n)
+        self.dest = ti.ndarray(ti.i32, n)
+        self.n_out = ti.ndarray(ti.i32, 1)
+        self.n_out.fill(0)
+
+    def build(self, x, kind) -> None:
+        """Count, scan and compute every particle's place in cell order."""
+        s = self.spec
+        count_cells(x, kind, self.cell_of, self.rank, self.count, self.n_out, s.x0, s.y0, 1.0 / s.cell,
+                    s.ncx, s.xmin, s.xmax, s.ymin, s.ymax, self.serial)
+        exclusive_scan(self.count, self.start, self.row_sum, s.ncx, s.ncy)
+        destinations(self.cell_of, self.rank, self.start, self.dest)
+
+    def permute(self, src, dst) -> None:
+        permute_vec(self.dest, src, dst)
+
+    # host-side helpers (tests, diagnostics)
+    def occupancy(self) -> dict:
+        count = self.count.to_numpy()[:-1]
+        used = count[count > 0]
+        return {"cells": self.spec.ncells, "grid": (self.spec.ncx, self.spec.ncy),
+                "occupied": int(len(used)), "max_per_cell": int(count.max(initial=0)),
+                "mean_per_occupied": float(used.mean()) if len(used) else 0.0}
+
+
+def neighbour_pairs_np(x: np.ndarray, radius: float) -> set[tuple[int, int]]:
+    """All-pairs reference: the unordered pairs i < j with |x_i - x_j| < radius."""
+    d2 = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=-1)
+    i, j = np.nonzero(np.triu(d2 < radius * radius, k=1))
+    return set(zip(i.tolist(), j.tolist()))
+
+
+@ti.func
+def stencil_row(start: ti.template(), p, x0, y0, inv_cell, ncx, dy: ti.template()):
+    """Index range [lo, hi) of the particles in the three cells of stencil row ``dy`` around p."""
+    cx, cy = cell_xy(p, x0, y0, inv_cell)
+    row = (cy + dy) * ncx
+    return start[row + cx - 1], start[row + cx + 2]

@@ -1,0 +1,142 @@
+"""Scene geometry: fluid lattice, dummy-wall layers and sensor positions, as numpy arrays.
+
+Pure and Taichi-free, so it can be tested and inspected on its own. Coordinates: x = 0 at
+the inner face of the upstream (left) wall, y = 0 at the bed; the downstream wall's inner
+face is at x = tank.length.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Scene
+from .physics import tait_density_np
+
+
+@dataclass
+class Particles:
+    """Initial state. Fluid first (ids 0..n_fluid-1), then the dummy wall particles."""
+    fluid_x: np.ndarray      # (nf, 2) m
+    fluid_rho: np.ndarray    # (nf,) kg/m^3, hydrostatic through the inverse of eq. (4)
+    fluid_mass: np.ndarray   # (nf,) kg per unit depth
+    wall_x: np.ndarray       # (nw, 2) m
+    wall_side: np.ndarray    # (nw,) 0 left, 1 bottom, 2 right (for drawing and checks)
+
+    @property
+    def n_fluid(self) -> int:
+        return len(self.fluid_x)
+
+    @property
+    def n_wall(self) -> int:
+        return len(self.wall_x)
+
+
+@dataclass
+class SensorLayout:
+    names: list[str]
+    position: np.ndarray     # (m, 2) m
+    area: np.ndarray         # (m,) m^2 per unit depth; 0 for point sensors
+    group: list[str]
+    wall: list[str]
+
+    def as_dict(self) -> dict:
+        return {"names": self.names, "position": self.position, "area": self.area,
+                "group": self.group, "wall": self.wall}
+
+
+@dataclass
+class Domain:
+    """The box that fluid may occupy; fluid outside it has left the computation."""
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+
+
+def _lattice_count(length: float, dx: float) -> int:
+    return max(int(round(length / dx)), 1)
+
+
+def build_particles(scene: Scene) -> Particles:
+    n, t, c, f = scene.numerics, scene.tank, scene.column, scene.fluid
+    dx, layers = n.dx, n.wall_layers
+    c0 = scene.derived().c0
+    # fluid: a square lattice at spacing dx, cell-centred in the column
+    nx, ny = _lattice_count(c.width, dx), _lattice_count(c.height, dx)
+    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
+    fx = np.stack([(ix.ravel() + 0.5) * dx, (iy.ravel() + 0.5) * dx], axis=1)
+    surface = ny * dx
+    p_hydro = f.rho0 * f.gravity * (surface - fx[:, 1])       # rests in equilibrium at t = 0
+    rho = tait_density_np(p_hydro, f.rho0, c0, f.gamma)
+    mass = rho * dx * dx                                       # each particle fills dx^2
+
+    walls, sides = [], []
+    layer = (np.arange(layers) + 0.5) * dx                     # centre offsets outside a face
+    has_left, has_right = "left" in t.walls, "right" in t.walls
+    # bottom: the bed between the faces, plus the corner blocks under the side walls
+    nb = _lattice_count(t.length, dx)
+    xs = [(np.arange(nb) + 0.5) * (t.length / nb)]
+    if has_left:
+        xs.insert(0, -layer[::-1])
+    if has_right:
+        xs.append(t.length + layer)
+    bx = np.concatenate(xs)
+    for d in layer:
+        walls.append(np.stack([bx, np.full_like(bx, -d)], axis=1))
+        sides.append(np.full(len(bx), 1))
+    nh = _lattice_count(t.height, dx)
+    ys = (np.arange(nh) + 0.5) * (t.height / nh)
+    for present, x_of, side in ((has_left, lambda d: -d, 0), (has_right, lambda d: t.length + d, 2)):
+        if present:
+            for d in layer:
+                walls.append(np.stack([np.full_like(ys, x_of(d)), ys], axis=1))
+                sides.append(np.full(len(ys), side))
+    return Particles(fluid_x=fx, fluid_rho=rho, fluid_mass=mass,
+                     wall_x=np.concatenate(walls), wall_side=np.concatenate(sides))
+
+
+def wall_point(scene: Scene, wall: str, along: float, offset: float) -> tuple[float, float]:
+    """A point on the inner face of a wall, ``offset`` into the fluid."""
+    if wall == "left":
+        return (offset, along)
+    if wall == "right":
+        return (scene.tank.length - offset, along)
+    return (along, offset)
+
+
+def build_sensors(scene: Scene) -> SensorLayout:
+    """Point sensors first (in scene order), then each array bottom-up / upstream-down."""
+    names, pos, area, group, wall = [], [], [], [], []
+    dx = scene.numerics.dx
+    for p in scene.sensors.points:
+        if p.position:
+            xy = p.position
+        else:
+            xy = wall_point(scene, p.wall, p.x if p.wall == "bottom" else p.height, p.offset)
+        names.append(p.name)
+        pos.append(xy)
+        area.append(0.0)
+        group.append(p.name)
+        wall.append(p.wall)
+    for a in scene.sensors.arrays:
+        top = scene.tank.length if a.wall == "bottom" else scene.tank.height
+        end = a.end if a.end > 0 else top
+        spacing = a.spacing if a.spacing > 0 else dx
+        k = max(int(round((end - a.start) / spacing)), 1)
+        seg = (end - a.start) / k                               # segments tile [start, end] exactly
+        for i in range(k):
+            names.append(f"{a.name}_{i:04d}")
+            pos.append(wall_point(scene, a.wall, a.start + (i + 0.5) * seg, a.offset))
+            area.append(seg * 1.0)                               # unit depth (z0 = 1 m)
+            group.append(a.name)
+            wall.append(a.wall)
+    return SensorLayout(names=names, position=np.asarray(pos, dtype=float).reshape(-1, 2),
+                        area=np.asarray(area, dtype=float), group=group, wall=wall)
+
+
+def build_domain(scene: Scene) -> Domain:
+    """The tank's inside plus its wall layers; open sides end where the floor ends."""
+    t, n = scene.tank, scene.numerics
+    thick = n.wall_layers * n.dx
+    return Domain(xmin=-thick, xmax=t.length + thick, ymin=-thick, ymax=t.height)

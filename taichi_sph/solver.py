@@ -1,0 +1,304 @@
+"""The Taichi core: owns the particle arrays and advances them one time step.
+
+One step (state n -> n+1), in the order of the paper's section 2:
+  1. neighbour grid: count, scan, counting sort of every particle by cell (``grid.py``);
+  2. wall pressure extrapolated from the fluid, eq. (7), wall density from eq. (4) (``walls.py``);
+     every ``shepard_interval`` steps the Shepard re-initialisation, eq. (6), and the walls again;
+  3. the sensors, eq. (14), every ``sensors.interval`` steps (``sensors.py``);
+  4. the rates of eqs. (2)-(3) with the viscosity of eq. (5) (``rates.py``);
+  5. the leapfrog update, eqs. (8)-(12) (``integrator.py``).
+Arrays are Taichi ndarrays passed to kernels as arguments, so kernels compile once for any
+scene size and the offline cache serves later runs. Fluid and wall particles share one set of
+arrays (``kind`` tells them apart) and are re-sorted by cell every step.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from . import integrator, rates, sensors, walls
+from .config import Scene
+from .grid import FLUID, GONE, WALL, Grid, GridSpec
+from .physics import kernel_norm, tait_b, tait_pressure
+from .scene import build_domain, build_particles, build_sensors
+
+nd = ti.types.ndarray()
+
+STATE_VEC = ("x", "v", "v_half")
+STATE_SCALAR = ("rho", "rho_half", "p", "mass")
+STATE_INT = ("kind", "pid")
+STATE_FIELDS = STATE_VEC + STATE_SCALAR + STATE_INT
+
+
+class State:
+    """Per-particle arrays in cell order; ``pid`` is the particle's id (fluid first)."""
+
+    def __init__(self, n: int, real):
+        for name in STATE_VEC:
+            setattr(self, name, ti.Vector.ndarray(2, real, shape=n))
+        for name in STATE_SCALAR:
+            setattr(self, name, ti.ndarray(real, shape=n))
+        for name in STATE_INT:
+            setattr(self, name, ti.ndarray(ti.i32, shape=n))
+
+    def arrays(self):
+        return [getattr(self, k) for k in STATE_FIELDS]
+
+
+@ti.kernel
+def permute_state(dest: nd, x: nd, v: nd, vh: nd, rho: nd, rhoh: nd, p: nd, m: nd, kind: nd, pid: nd,
+                  x2: nd, v2: nd, vh2: nd, rho2: nd, rhoh2: nd, p2: nd, m2: nd, kind2: nd, pid2: nd):
+    for i in range(dest.shape[0]):
+        d = dest[i]
+        x2[d] = x[i]
+        v2[d] = v[i]
+        vh2[d] = vh[i]
+        rho2[d] = rho[i]
+        rhoh2[d] = rhoh[i]
+        p2[d] = p[i]
+        m2[d] = m[i]
+        kind2[d] = kind[i]
+        pid2[d] = pid[i]
+
+
+@ti.kernel
+def check_state(x: nd, v: nd, rho: nd, kind: nd, diag: nd, rho0: float, length: float,
+                has_left: ti.i32, has_right: ti.i32, tol: float):
+    """diag = [non-finite count, min rho/rho0, max rho/rho0, max |v|, fluid behind a wall face,
+    fluid particles gone]."""
+    diag[0] = 0.0
+    diag[1] = 1e30
+    diag[2] = 0.0
+    diag[3] = 0.0
+    diag[4] = 0.0
+    diag[5] = 0.0
+    for i in range(x.shape[0]):
+        k = kind[i]
+        if k == GONE:
+            ti.atomic_add(diag[5], 1.0)
+        elif k == FLUID:
+            xi, vi, r = x[i], v[i], rho[i]
+            bad = ti.math.isnan(xi[0]) or ti.math.isnan(xi[1]) or ti.math.isnan(vi[0]) \
+                or ti.math.isnan(vi[1]) or ti.math.isnan(r) or ti.math.isinf(r) \
+                or ti.math.isinf(vi[0]) or ti.math.isinf(vi[1])
+            if bad:
+                ti.atomic_add(diag[0], 1.0)
+            else:
+                ti.atomic_min(diag[1], r / rho0)
+                ti.atomic_max(diag[2], r / rho0)
+                ti.atomic_max(diag[3], vi.norm())
+                behind = xi[1] < -tol or (has_left != 0 and xi[0] < -tol) \
+                    or (has_right != 0 and xi[0] > length + tol and xi[1] < 1e30)
+                if behind:
+                    ti.atomic_add(diag[4], 1.0)
+
+
+@dataclass
+class Diagnostics:
+    non_finite: int
+    rho_min: float        # min rho/rho0 over the fluid
+    rho_max: float
+    v_max: float          # m/s
+    behind_wall: int      # fluid particles beyond a wall's inner face
+    gone: int             # fluid particles that left the domain
+
+
+@dataclass
+class Params:
+    """The numbers the kernels take, derived once from the scene."""
+    h: float
+    support2: float
+    inv_h2: float
+    norm: float
+    alpha: float
+    alpha_wall: float
+    c0: float
+    eps_h2: float
+    gravity: float
+    rho0: float
+    b: float
+    gamma: float
+    volume: float
+    dt: float
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> "Params":
+        d, n, f = scene.derived(), scene.numerics, scene.fluid
+        return cls(h=d.h, support2=d.support ** 2, inv_h2=1.0 / d.h ** 2, norm=kernel_norm(d.h),
+                   alpha=n.alpha, alpha_wall=n.alpha * n.alpha_wall_factor, c0=d.c0,
+                   eps_h2=n.viscosity_epsilon * d.h ** 2, gravity=f.gravity, rho0=f.rho0,
+                   b=tait_b(f.rho0, d.c0, f.gamma), gamma=f.gamma, volume=d.particle_volume, dt=d.dt)
+
+
+class Solver:
+    """Holds one scene's particles on the device and advances them.
+
+    >>> solver = Solver(scene, is_cpu=True); solver.start()
+    >>> while solver.step_count < n: solver.step()
+    """
+
+    def __init__(self, scene: Scene, is_cpu: bool = True):
+        self.scene = scene
+        self.prm = Params.from_scene(scene)
+        self.real = ti.f64 if scene.numerics.precision == "f64" else ti.f32
+        self.np_real = np.float64 if scene.numerics.precision == "f64" else np.float32
+        parts = build_particles(scene)
+        self.n_fluid, self.n_wall = parts.n_fluid, parts.n_wall
+        self.n = self.n_fluid + self.n_wall
+        self.wall_x0 = parts.wall_x
+        self.fluid_mass0 = parts.fluid_mass
+        self.sensor_layout = build_sensors(scene)
+        self.grid = Grid(GridSpec.for_domain(build_domain(scene), scene.derived().support), self.n,
+                         serial=is_cpu)
+        self.s = State(self.n, self.real)      # the current state
+        self.s2 = State(self.n, self.real)     # the sort's target, swapped with s
+        self.dv = ti.Vector.ndarray(2, self.real, shape=self.n)
+        self.drho = ti.ndarray(self.real, shape=self.n)
+        self.rho_tmp = ti.ndarray(self.real, shape=self.n)
+        self.diag = ti.ndarray(self.real, shape=6)
+        m = max(len(self.sensor_layout.names), 1)
+        self.n_sensors = len(self.sensor_layout.names)
+        self.sensor_x = ti.Vector.ndarray(2, self.real, shape=m)
+        sx = np.zeros((m, 2))
+        sx[: self.n_sensors] = self.sensor_layout.position
+        self.sensor_x.from_numpy(sx.astype(self.np_real))
+        self.sensor_buf = ti.ndarray(ti.f32, shape=(scene.output.flush_samples, m))
+        self._load_initial(parts)
+        self.step_count = 0
+        self.started = False
+
+    # ------------------------------------------------------------------ set-up
+    def _load_initial(self, parts) -> None:
+        nf, nw, r = self.n_fluid, self.n_wall, self.np_real
+        x = np.concatenate([parts.fluid_x, parts.wall_x]).astype(r)
+        rho = np.concatenate([parts.fluid_rho, np.full(nw, self.prm.rho0)]).astype(r)
+        mass = np.concatenate([parts.fluid_mass, np.full(nw, self.prm.rho0 * self.prm.volume)]).astype(r)
+        p = np.zeros(self.n, dtype=r)
+        p[:nf] = self.prm.b * ((rho[:nf] / self.prm.rho0) ** self.prm.gamma - 1.0)
+        kind = np.concatenate([np.full(nf, FLUID), np.full(nw, WALL)]).astype(np.int32)
+        arrays = {"x": x, "v": np.zeros((self.n, 2), r), "v_half": np.zeros((self.n, 2), r), "rho": rho,
+                  "rho_half": rho.copy(), "p": p, "mass": mass, "kind": kind,
+                  "pid": np.arange(self.n, dtype=np.int32)}
+        for k, a in arrays.items():
+            getattr(self.s, k).from_numpy(a)
+
+    @property
+    def time(self) -> float:
+        return self.step_count * self.prm.dt
+
+    def _grid_args(self):
+        g = self.grid.spec
+        return (g.x0, g.y0, 1.0 / g.cell, g.ncx)
+
+    # ------------------------------------------------------------------ the pieces of a step
+    def sort(self) -> None:
+        self.grid.build(self.s.x, self.s.kind)
+        permute_state(self.grid.dest, *self.s.arrays(), *self.s2.arrays())
+        self.s, self.s2 = self.s2, self.s
+
+    def extrapolate_walls(self) -> None:
+        s, q = self.s, self.prm
+        walls.extrapolate_wall_pressure(s.x, s.rho, s.p, s.mass, s.kind, self.grid.start, *self._grid_args(),
+                                        q.support2, q.inv_h2, q.norm, q.gravity, q.rho0, q.b, q.gamma,
+                                        q.volume)
+
+    def shepard(self) -> None:
+        s, q = self.s, self.prm
+        rates.shepard_density(s.x, s.rho, s.mass, s.kind, self.grid.start, self.rho_tmp, *self._grid_args(),
+                              q.support2, q.inv_h2, q.norm)
+        rates.apply_shepard(s.rho, s.rho_half, s.p, s.kind, self.rho_tmp, q.rho0, q.b, q.gamma)
+
+    def compute_rates(self) -> None:
+        s, q = self.s, self.prm
+        rates.fluid_rates(s.x, s.v, s.rho, s.p, s.mass, s.kind, self.grid.start, self.dv, self.drho,
+                          *self._grid_args(), q.h, q.support2, q.inv_h2, q.norm, q.alpha, q.alpha_wall,
+                          q.c0, q.eps_h2, q.gravity)
+
+    def integrate(self) -> None:
+        s, q = self.s, self.prm
+        integrator.leapfrog_step(s.x, s.v, s.v_half, s.rho, s.rho_half, s.p, self.dv, self.drho, s.kind,
+                                 q.dt, q.rho0, q.b, q.gamma)
+
+    def sample_sensors(self, slot: int) -> None:
+        if self.n_sensors == 0:
+            return
+        s, q = self.s, self.prm
+        corr = 1.0 if self.scene.sensors.hydrostatic_correction else 0.0
+        sensors.sample_sensors(self.sensor_x, self.sensor_buf, slot, s.x, s.rho, s.p, s.kind,
+                               self.grid.start, *self._grid_args(), q.support2, q.inv_h2, q.norm,
+                               q.gravity, corr)
+
+    # ------------------------------------------------------------------ stepping
+    def start(self) -> None:
+        """Prepare step 0: sort, walls, rates at t = 0 and the first half-step."""
+        self.sort()
+        self.extrapolate_walls()
+        self.compute_rates()
+        s = self.s
+        integrator.start_half_step(s.v, s.v_half, s.rho, s.rho_half, self.dv, self.drho, s.kind, self.prm.dt)
+        self.started = True
+
+    def step(self, sensor_slot: int = -1) -> None:
+        """Advance from step n to n+1; sample the sensors at state n into ``sensor_slot`` if >= 0."""
+        if not self.started:
+            self.start()
+        else:
+            self.sort()
+        self.extrapolate_walls()
+        k = self.scene.numerics.shepard_interval
+        if k > 0 and self.step_count > 0 and self.step_count % k == 0:
+            self.shepard()
+            self.extrapolate_walls()
+        if sensor_slot >= 0:
+            self.sample_sensors(sensor_slot)
+        self.compute_rates()
+        self.integrate()
+        self.step_count += 1
+
+    # ------------------------------------------------------------------ host copies
+    def check(self) -> Diagnostics:
+        s, t = self.s, self.scene.tank
+        check_state(s.x, s.v, s.rho, s.kind, self.diag, self.prm.rho0, t.length,
+                    int("left" in t.walls), int("right" in t.walls), 0.0)
+        d = self.diag.to_numpy()
+        return Diagnostics(non_finite=int(d[0]), rho_min=float(d[1]) if d[1] < 1e29 else 1.0,
+                           rho_max=float(d[2]), v_max=float(d[3]), behind_wall=int(d[4]), gone=int(d[5]))
+
+    def fluid_arrays(self) -> dict[str, np.ndarray]:
+        """Fluid particles in id order: position, velocity, pressure, density (and kind)."""
+        s = self.s
+        pid = s.pid.to_numpy()
+        sel = pid < self.n_fluid
+        order = np.empty(self.n_fluid, dtype=np.int64)
+        order[pid[sel]] = np.nonzero(sel)[0]
+        out = {}
+        for key, name in (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("density", "rho"),
+                          ("kind", "kind"), ("mass", "mass")):
+            out[key] = getattr(s, name).to_numpy()[order]
+        return out
+
+    def read_sensor_buffer(self, n: int) -> np.ndarray:
+        return self.sensor_buf.to_numpy()[:n, : self.n_sensors]
+
+    def state_numpy(self) -> dict[str, np.ndarray]:
+        """Everything needed to continue the run, in the current (cell) order."""
+        return {k: getattr(self.s, k).to_numpy() for k in STATE_FIELDS}
+
+    def load_state(self, arrays: dict[str, np.ndarray], step_count: int) -> None:
+        for k in STATE_FIELDS:
+            getattr(self.s, k).from_numpy(np.ascontiguousarray(arrays[k]))
+        self.step_count = int(step_count)
+        self.started = True
+
+    def mean_neighbours(self) -> float:
+        """Mean number of particles (fluid and wall) within the support of a fluid particle."""
+        x = self.s.x.to_numpy().astype(np.float64)
+        kind = self.s.kind.to_numpy()
+        fl = np.nonzero(kind == FLUID)[0]
+        if len(fl) == 0:
+            return 0.0
+        sample = fl[:: max(len(fl) // 2000, 1)]
+        r2 = self.prm.support2
+        counts = [(np.sum(np.sum((x - x[i]) ** 2, axis=1) < r2) - 1) for i in sample]
+        return float(np.mean(counts))

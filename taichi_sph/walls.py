@@ -1,0 +1,42 @@
+"""Dummy wall particles (Adami et al. 2012, as modified in the paper).
+
+Three layers of fixed particles with zero velocity. Each step their pressure is extrapolated
+from the fluid, eq. (7), and their density follows from the inverse of eq. (4). A wall
+particle keeps the volume dx^2, so its mass is rho_w dx^2.
+"""
+
+import taichi as ti
+
+from .grid import FLUID, WALL, stencil_row
+from .physics import kernel_w, tait_density
+
+nd = ti.types.ndarray()
+
+
+@ti.kernel
+def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd,
+                              x0: float, y0: float, inv_cell: float, ncx: ti.i32,
+                              support2: float, inv_h2: float, norm: float, gravity: float,
+                              rho0: float, b: float, gamma: float, volume: float):
+    for i in range(x.shape[0]):
+        if kind[i] == WALL:
+            xi = x[i]
+            sum_w = 0.0
+            sum_pw = 0.0
+            for dy in ti.static(range(-1, 2)):
+                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy)
+                for j in range(lo, hi):
+                    if kind[j] == FLUID:
+                        x_wf = xi - x[j]
+                        r2 = x_wf.dot(x_wf)
+                        if r2 < support2:
+                            w = kernel_w(r2, inv_h2, norm)
+                            # eq. (7): p_f + rho_f f . (x_w - x_f), f = (0, -g)
+                            sum_pw += (p[j] - rho[j] * gravity * x_wf[1]) * w
+                            sum_w += w
+            pw = 0.0
+            if sum_w > 0.0:
+                pw = sum_pw / sum_w
+            p[i] = pw
+            rho[i] = tait_density(pw, rho0, b, gamma)
+            mass[i] = rho[i] * volume
