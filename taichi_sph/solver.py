@@ -29,6 +29,9 @@ STATE_VEC = ("x", "v", "v_half")
 STATE_SCALAR = ("rho", "rho_half", "p", "mass")
 STATE_INT = ("kind", "pid")
 STATE_FIELDS = STATE_VEC + STATE_SCALAR + STATE_INT
+# A fluid particle centre more than this x dx past a wall's inner face counts as behind the
+# wall (the first dummy layer's centres sit dx/2 behind the face).
+BEHIND_WALL_TOLERANCE = 0.25
 
 
 class State:
@@ -260,7 +263,7 @@ class Solver:
     def check(self) -> Diagnostics:
         s, t = self.s, self.scene.tank
         check_state(s.x, s.v, s.rho, s.kind, self.diag, self.prm.rho0, t.length,
-                    int("left" in t.walls), int("right" in t.walls), 0.0)
+                    int("left" in t.walls), int("right" in t.walls), BEHIND_WALL_TOLERANCE * self.prm.h)
         d = self.diag.to_numpy()
         return Diagnostics(non_finite=int(d[0]), rho_min=float(d[1]) if d[1] < 1e29 else 1.0,
                            rho_max=float(d[2]), v_max=float(d[3]), behind_wall=int(d[4]), gone=int(d[5]))

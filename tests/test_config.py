@@ -1,0 +1,105 @@
+"""Scene files: every shipped config loads; every validation rule names the bad key."""
+import math
+
+import pytest
+
+from taichi_sph.config import CFL_MAX, ConfigError, load_scene, loads_scene
+from taichi_sph.scene import build_particles, build_sensors
+
+BASE = '''
+name = "t"
+[tank]
+length = 1.61
+height = 1.0
+[column]
+width = 0.6
+height = 0.3
+[numerics]
+dx = 0.012
+[time]
+t_end = 0.5
+[[sensors.points]]
+name = "P1"
+wall = "right"
+height = 0.003
+[[sensors.arrays]]
+name = "wall"
+wall = "right"
+'''
+
+
+def test_every_shipped_config_loads(configs_dir):
+    paths = sorted(configs_dir.glob("*.toml"))
+    assert {p.stem for p in paths} >= {"lobovsky_03", "lobovsky_06", "hydrostatic"}
+    for p in paths:
+        scene = load_scene(p)
+        assert loads_scene(scene.to_toml()).to_dict() == scene.to_dict()   # the resolved file round-trips
+
+
+def test_lobovsky_03_is_the_papers_finest_case(configs_dir):
+    s = load_scene(configs_dir / "lobovsky_03.toml")
+    parts = build_particles(s)
+    assert parts.n_fluid == 200 * 100
+    assert s.tank.length == 1.61 and s.column.width == 0.6 and s.column.height == 0.3
+    T_end = s.time.t_end / s.derived().time_scale
+    assert T_end == pytest.approx(8.0, abs=2e-3)           # t_end given to 5 digits
+    sens = build_sensors(s)
+    heights = {n: y for n, (x, y) in zip(sens.names, sens.position) if n.startswith("P")}
+    assert heights == pytest.approx({"P1": 0.003, "P2": 0.015, "P3": 0.030, "P4": 0.080})
+    wall = [i for i, g in enumerate(sens.group) if g == "wall"]
+    assert sum(sens.area[wall]) == pytest.approx(s.tank.height)          # the array tiles the wall
+    assert all(sens.position[i][0] == pytest.approx(1.61) for i in wall)
+    d = s.derived()
+    assert d.c0 == pytest.approx(10 * math.sqrt(2 * 9.81 * 0.3))
+    assert d.dt == pytest.approx(0.25 * 0.003 / d.c0)
+
+
+def test_defaults_fill_in_and_overrides_apply():
+    s = loads_scene(BASE, ["numerics.dx=0.02", "time.t_end=0.25", "numerics.precision=f64",
+                           'tank.walls=["left", "bottom"]'])
+    assert s.numerics.dx == 0.02 and s.time.t_end == 0.25 and s.numerics.precision == "f64"
+    assert s.fluid.rho0 == 1000.0 and s.numerics.cfl == 0.25       # from defaults.toml
+    assert s.tank.walls == ("left", "bottom")
+
+
+def test_sensors_on_a_missing_wall_are_left_out_with_a_warning():
+    with pytest.warns(UserWarning, match="P1"):
+        s = loads_scene(BASE, ['tank.walls=["left", "bottom"]'])
+    assert s.sensors.points == () and s.sensors.arrays == ()
+
+
+@pytest.mark.parametrize("text, overrides, key", [
+    (BASE + "\n[fluids]\nrho0 = 1.0\n", [], "fluids"),
+    (BASE, ["numerics.dxx=0.1"], "numerics.dxx"),
+    (BASE, ["numerics.dx=\"big\""], "numerics.dx"),
+    (BASE, ["numerics.dx=-0.01"], "numerics.dx"),
+    (BASE, ["time.t_end=0"], "time.t_end"),
+    (BASE, ["time.t_end=-1"], "time.t_end"),
+    (BASE, ["time.t_end=nan"], "time.t_end"),
+    (BASE, ["column.width=2.0"], "column.width"),
+    (BASE, ["column.height=1.5"], "column.height"),
+    (BASE, ["numerics.dx=0.1"], "numerics.dx"),                 # 3 particles across the column
+    (BASE, [f"numerics.cfl={CFL_MAX * 1.5}"], "numerics.cfl"),
+    (BASE, ["time.dt=0.01"], "time.dt"),                        # breaks eq. (13)
+    (BASE, ['tank.walls=["left", "top"]'], "tank.walls"),
+    (BASE, ['tank.walls=["left", "right"]'], "tank.walls"),
+    (BASE, ["numerics.precision=f16"], "numerics.precision"),
+    (BASE, ["numerics.shepard_interval=2.5"], "numerics.shepard_interval"),
+    (BASE, ["sensors.interval=0"], "sensors.interval"),
+    (BASE, ["output.progress=3"], "output.progress"),
+    (BASE.replace("height = 0.003", "height = 1.5"), [], "sensors.points[0].height"),
+    (BASE.replace('wall = "right"\nheight = 0.003', 'position = [2.0, 0.1]'), [], "sensors.points[0].position"),
+    (BASE.replace('height = 0.003', 'height = 0.003\ncolour = "red"'), [], "sensors.points[0].colour"),
+    (BASE.replace('name = "wall"', 'name = "P1"'), [], "P1"),
+    (BASE, ["numerics"], "numerics"),
+    ("name = \"t\"\n[tank\n", [], "TOML"),
+])
+def test_bad_input_is_rejected_with_the_key_named(text, overrides, key):
+    with pytest.raises(ConfigError) as exc:
+        loads_scene(text, overrides)
+    assert key in str(exc.value)
+
+
+def test_missing_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="no such scene file"):
+        load_scene(tmp_path / "nope.toml")

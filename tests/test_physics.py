@@ -1,0 +1,93 @@
+"""End-to-end physics on coarse grids, through the real config loader and run loop."""
+import numpy as np
+import pytest
+
+from taichi_sph.config import load_scene
+from taichi_sph.runfile import RunFile
+
+
+@pytest.fixture(scope="module")
+def hydrostatic_run(ti_cpu, configs_dir, tmp_path_factory):
+    from taichi_sph.simulate import run
+    scene = load_scene(configs_dir / "hydrostatic.toml", ["numerics.dx=0.025", "time.t_end=1.0"])
+    out = tmp_path_factory.mktemp("hydro")
+    run(scene, out, progress=False)
+    return scene, out / "run.h5"
+
+
+@pytest.fixture(scope="module")
+def dambreak_run(ti_cpu, configs_dir, tmp_path_factory):
+    from taichi_sph.simulate import run
+    scene = load_scene(configs_dir / "lobovsky_03.toml", ["numerics.dx=0.012", "time.t_end=0.5246",  # T = 3
+                                                           "output.frame_interval=0.02"])
+    out = tmp_path_factory.mktemp("dambreak")
+    summary = run(scene, out, progress=False)
+    return scene, out / "run.h5", summary
+
+
+@pytest.mark.slow
+def test_hydrostatic_sensors_read_rho_g_depth(hydrostatic_run):
+    """After it settles, the wall sensors read rho g (H - y) within 5 % below the top tenth."""
+    scene, path = hydrostatic_run
+    with RunFile(path) as run:
+        s = run.sensors()
+        last = run.frame(-1)
+    settled = s.time > 0.5 * s.time[-1]
+    p = s.pressure[settled].mean(axis=0)
+    y = s.position[:, 1]
+    H = scene.column.height
+    exact = scene.fluid.rho0 * scene.fluid.gravity * (H - y)
+    below = y < 0.9 * H
+    err = np.abs(p[below] - exact[below]) / exact[below]
+    assert below.sum() >= 15 and err.max() < 0.05, err
+    # nothing crosses a wall and the water stays at rest
+    x = last["position"]
+    assert x[:, 0].min() > 0 and x[:, 0].max() < scene.tank.length and x[:, 1].min() > 0
+    assert np.abs(last["velocity"]).max() < 0.05 * scene.derived().front_speed
+
+
+@pytest.mark.slow
+def test_coarse_dam_break_stays_in_the_tank_and_hits_the_wall_on_time(dambreak_run):
+    scene, path, summary = dambreak_run
+    assert summary.status == "finished"
+    T_scale = scene.derived().time_scale
+    with RunFile(path) as run:
+        s = run.sensors()
+        frames = [run.frame(k) for k in range(run.n_frames)]
+        attrs = run.attrs
+    assert attrs["n_fluid"] == 50 * 25
+    # Inside the walls: no particle centre more than dx/4 past a wall's inner face, i.e. never
+    # half-way to the first layer of dummy particles (their centres sit dx/2 behind the face).
+    # In the corner impact a particle centre touches the face (measured: 0.07 dx past it).
+    tol = 0.25 * scene.numerics.dx
+    for f in frames:
+        x = f["position"]
+        assert np.isfinite(x).all() and np.isfinite(f["pressure"]).all()
+        assert x.shape == (attrs["n_fluid"], 2)                     # no particle lost
+        assert x[:, 0].min() > -tol and x[:, 0].max() < scene.tank.length + tol and x[:, 1].min() > -tol
+    # fluid mass: each particle's mass is fixed and none left, so the total is that of the column
+    rho = frames[-1]["density"]
+    assert np.all((rho > 0.9 * scene.fluid.rho0) & (rho < 1.1 * scene.fluid.rho0))
+    from taichi_sph.post import gaussian_time_filter
+    T = s.time / T_scale
+    p1 = s.pressure[:, s.index("P1")] / (scene.fluid.rho0 * scene.fluid.gravity * scene.column.height)
+    p1f = gaussian_time_filter(T, p1, 0.02)
+    rise = T[np.argmax(p1f > 0.5)]
+    assert p1f.max() > 0.5 and 2.1 <= rise <= 2.8, rise
+    assert np.all(np.abs(p1f[T < 2.0]) < 0.05)                       # nothing before the surge arrives
+
+
+@pytest.mark.slow
+def test_mass_is_conserved_on_the_device(ti_cpu, configs_dir):
+    """The solver's own total fluid mass after steps equals the initial column's mass."""
+    from taichi_sph.solver import Solver
+    scene = load_scene(configs_dir / "lobovsky_03.toml", ["numerics.dx=0.02"])
+    solver = Solver(scene)
+    m0 = solver.fluid_mass0.sum()
+    for _ in range(200):
+        solver.step()
+    a = solver.fluid_arrays()
+    assert np.all(a["kind"] == 0)
+    assert a["mass"].sum() == pytest.approx(m0, rel=1e-6)
+    d = solver.check()
+    assert d.non_finite == 0 and d.gone == 0 and d.behind_wall == 0
