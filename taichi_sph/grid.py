@@ -1,9 +1,10 @@
 """Uniform neighbour grid: count per cell, exclusive prefix sum, counting sort.
 
-Cells are squares of the kernel support R h, numbered row by row (x fastest), with one
-padding ring so that the 3 x 3 stencil of an interior cell never leaves the grid. After the
-sort the particles of one grid row lie contiguously in memory, so the three cells of a
-stencil row are one index range ``[start[c - 1], start[c + 2])``.
+Cells are squares of the kernel support R h divided by ``sub`` (1 by default: cells of the
+support radius), numbered row by row (x fastest), with a padding ring of ``sub`` cells so that
+the (2 sub + 1)^2 stencil of an interior cell never leaves the grid. After the sort the
+particles of one grid row lie contiguously in memory, so the cells of a stencil row are one
+index range ``[start[c - sub], start[c + sub + 1])``.
 
 Particles outside the domain box are put in an extra bucket after the last cell (so no
 stencil ever sees them), marked ``GONE``, and counted in ``n_out``: never dropped silently.
@@ -30,7 +31,8 @@ FLUID, WALL, GONE = 0, 1, 2  # particle kinds
 class GridSpec:
     x0: float      # lower-left corner of cell (0, 0), m
     y0: float
-    cell: float    # cell size = support radius, m
+    cell: float    # cell size = support radius / sub, m
+    sub: int       # cells per support radius: the stencil reaches sub cells each way
     ncx: int
     ncy: int
     # the box a particle may occupy (inside the padding ring)
@@ -44,13 +46,15 @@ class GridSpec:
         return self.ncx * self.ncy
 
     @classmethod
-    def for_domain(cls, domain: Domain, support: float) -> "GridSpec":
-        # cell index of a point in the box runs from 1 to floor(extent / cell) + 1, so one
-        # more cell on each side keeps every stencil inside the grid
-        ncx = int(math.floor((domain.xmax - domain.xmin) / support)) + 3
-        ncy = int(math.floor((domain.ymax - domain.ymin) / support)) + 3
-        return cls(x0=domain.xmin - support, y0=domain.ymin - support, cell=support, ncx=ncx,
-                   ncy=ncy, xmin=domain.xmin, xmax=domain.xmax, ymin=domain.ymin, ymax=domain.ymax)
+    def for_domain(cls, domain: Domain, support: float, sub: int = 1) -> "GridSpec":
+        cell = support / sub
+        # cell index of a point in the box runs from sub to floor(extent / cell) + sub, so sub
+        # more cells on each side keep every stencil inside the grid
+        ncx = int(math.floor((domain.xmax - domain.xmin) / cell)) + 1 + 2 * sub
+        ncy = int(math.floor((domain.ymax - domain.ymin) / cell)) + 1 + 2 * sub
+        return cls(x0=domain.xmin - sub * cell, y0=domain.ymin - sub * cell, cell=cell, sub=sub,
+                   ncx=ncx, ncy=ncy, xmin=domain.xmin, xmax=domain.xmax, ymin=domain.ymin,
+                   ymax=domain.ymax)
 
 
 @ti.func
@@ -166,8 +170,8 @@ def neighbour_pairs_np(x: np.ndarray, radius: float) -> set[tuple[int, int]]:
 
 
 @ti.func
-def stencil_row(start: ti.template(), p, x0, y0, inv_cell, ncx, dy: ti.template()):
-    """Index range [lo, hi) of the particles in the three cells of stencil row ``dy`` around p."""
+def stencil_row(start: ti.template(), p, x0, y0, inv_cell, ncx, dy: ti.template(), sub: ti.template()):
+    """Index range [lo, hi) of the particles in the 2 sub + 1 cells of stencil row ``dy`` around p."""
     cx, cy = cell_xy(p, x0, y0, inv_cell)
     row = (cy + dy) * ncx
-    return start[row + cx - 1], start[row + cx + 2]
+    return start[row + cx - sub], start[row + cx + sub + 1]

@@ -15,7 +15,7 @@ nd = ti.types.ndarray()
 
 @ti.kernel
 def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv: nd, drho: nd,
-                x0: float, y0: float, inv_cell: float, ncx: ti.i32,
+                x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
                 h: float, support2: float, inv_h2: float, norm: float,
                 alpha: float, alpha_wall: float, c0: float, eps_h2: float, gravity: float):
     for i in range(x.shape[0]):
@@ -24,8 +24,8 @@ def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv:
             p_over_rho2_i = p[i] / (rhoi * rhoi)
             acc = ti.Vector([0.0, -gravity])          # f_i: gravity
             div = 0.0
-            for dy in ti.static(range(-1, 2)):
-                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy)
+            for dy in ti.static(range(-sub, sub + 1)):
+                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy, sub)
                 for j in range(lo, hi):
                     x_ij = xi - x[j]
                     r2 = x_ij.dot(x_ij)
@@ -45,7 +45,7 @@ def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv:
 
 @ti.kernel
 def shepard_density(x: nd, rho: nd, mass: nd, kind: nd, start: nd, rho_new: nd,
-                    x0: float, y0: float, inv_cell: float, ncx: ti.i32,
+                    x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
                     support2: float, inv_h2: float, norm: float):
     """rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid and wall particles, eq. (6)."""
     for i in range(x.shape[0]):
@@ -53,8 +53,8 @@ def shepard_density(x: nd, rho: nd, mass: nd, kind: nd, start: nd, rho_new: nd,
             xi = x[i]
             num = 0.0
             den = 0.0
-            for dy in ti.static(range(-1, 2)):
-                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy)
+            for dy in ti.static(range(-sub, sub + 1)):
+                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy, sub)
                 for j in range(lo, hi):
                     x_ij = xi - x[j]
                     r2 = x_ij.dot(x_ij)

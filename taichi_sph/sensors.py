@@ -19,14 +19,14 @@ nd = ti.types.ndarray()
 
 @ti.kernel
 def sample_sensors(sensor_x: nd, out: nd, slot: ti.i32, x: nd, rho: nd, p: nd, kind: nd, start: nd,
-                   x0: float, y0: float, inv_cell: float, ncx: ti.i32,
+                   x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
                    support2: float, inv_h2: float, norm: float, gravity: float, correction: float):
     for s in range(sensor_x.shape[0]):
         xs = sensor_x[s]
         sum_w = 0.0
         sum_pw = 0.0
-        for dy in ti.static(range(-1, 2)):
-            lo, hi = stencil_row(start, xs, x0, y0, inv_cell, ncx, dy)
+        for dy in ti.static(range(-sub, sub + 1)):
+            lo, hi = stencil_row(start, xs, x0, y0, inv_cell, ncx, dy, sub)
             for j in range(lo, hi):
                 if kind[j] == FLUID:
                     x_sj = xs - x[j]

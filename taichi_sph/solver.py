@@ -32,6 +32,7 @@ STATE_FIELDS = STATE_VEC + STATE_SCALAR + STATE_INT
 # A fluid particle centre more than this x dx past a wall's inner face counts as behind the
 # wall (the first dummy layer's centres sit dx/2 behind the face).
 BEHIND_WALL_TOLERANCE = 0.25
+GRID_SUBDIVISION = 1      # grid cells per kernel support radius (see grid.py and tools/benchmark.py)
 
 
 class State:
@@ -141,7 +142,7 @@ class Solver:
     >>> while solver.step_count < n: solver.step()
     """
 
-    def __init__(self, scene: Scene, is_cpu: bool = True):
+    def __init__(self, scene: Scene, is_cpu: bool = True, grid_sub: int = GRID_SUBDIVISION):
         self.scene = scene
         self.prm = Params.from_scene(scene)
         self.real = ti.f64 if scene.numerics.precision == "f64" else ti.f32
@@ -152,8 +153,8 @@ class Solver:
         self.wall_x0 = parts.wall_x
         self.fluid_mass0 = parts.fluid_mass
         self.sensor_layout = build_sensors(scene)
-        self.grid = Grid(GridSpec.for_domain(build_domain(scene), scene.derived().support), self.n,
-                         serial=is_cpu)
+        self.grid = Grid(GridSpec.for_domain(build_domain(scene), scene.derived().support, grid_sub),
+                         self.n, serial=is_cpu)
         self.s = State(self.n, self.real)      # the current state
         self.s2 = State(self.n, self.real)     # the sort's target, swapped with s
         self.dv = ti.Vector.ndarray(2, self.real, shape=self.n)
@@ -192,7 +193,7 @@ class Solver:
 
     def _grid_args(self):
         g = self.grid.spec
-        return (g.x0, g.y0, 1.0 / g.cell, g.ncx)
+        return (g.x0, g.y0, 1.0 / g.cell, g.ncx, g.sub)
 
     # ------------------------------------------------------------------ the pieces of a step
     def sort(self) -> None:

@@ -15,7 +15,7 @@ nd = ti.types.ndarray()
 
 @ti.kernel
 def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd,
-                              x0: float, y0: float, inv_cell: float, ncx: ti.i32,
+                              x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
                               support2: float, inv_h2: float, norm: float, gravity: float,
                               rho0: float, b: float, gamma: float, volume: float):
     for i in range(x.shape[0]):
@@ -23,8 +23,8 @@ def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: 
             xi = x[i]
             sum_w = 0.0
             sum_pw = 0.0
-            for dy in ti.static(range(-1, 2)):
-                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy)
+            for dy in ti.static(range(-sub, sub + 1)):
+                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy, sub)
                 for j in range(lo, hi):
                     if kind[j] == FLUID:
                         x_wf = xi - x[j]

@@ -5,13 +5,13 @@ import pytest
 from taichi_sph.scene import Domain
 
 
-def _grid_pairs(x, radius, domain):
+def _grid_pairs(x, radius, domain, sub=1):
     """Pairs found by walking each particle's 3 x 3 stencil in the sorted arrays."""
     import taichi as ti
     from taichi_sph.grid import FLUID, Grid, GridSpec, permute_vec
 
     n = len(x)
-    spec = GridSpec.for_domain(domain, radius)
+    spec = GridSpec.for_domain(domain, radius, sub)
     grid = Grid(spec, n, serial=True)
     xs = ti.Vector.ndarray(2, ti.f64, shape=n)
     xs.from_numpy(x)
@@ -30,17 +30,17 @@ def _grid_pairs(x, radius, domain):
         p = xsorted[slot]
         cx = int(np.floor((p[0] - spec.x0) / spec.cell))
         cy = int(np.floor((p[1] - spec.y0) / spec.cell))
-        for dy in (-1, 0, 1):
+        for dy in range(-sub, sub + 1):
             row = (cy + dy) * spec.ncx
-            for j in range(start[row + cx - 1], start[row + cx + 2]):
+            for j in range(start[row + cx - sub], start[row + cx + sub + 1]):
                 if j != slot and np.sum((p - xsorted[j]) ** 2) < radius * radius:
                     a, b = inv[slot], inv[j]
                     pairs.add((min(a, b), max(a, b)))
     return pairs, dest, start, grid, kind
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_grid_finds_exactly_the_brute_force_pairs(ti_cpu, seed):
+@pytest.mark.parametrize("seed, sub", [(0, 1), (1, 1), (2, 2), (3, 3)])
+def test_grid_finds_exactly_the_brute_force_pairs(ti_cpu, seed, sub):
     from taichi_sph.grid import neighbour_pairs_np
 
     rng = np.random.default_rng(seed)
@@ -51,7 +51,7 @@ def test_grid_finds_exactly_the_brute_force_pairs(ti_cpu, seed):
     x[:6] = [[0.0, 0.0], [0.5, 0.3], [radius, 2 * radius], [0.5, 0.0], [0.0, 0.3], [3 * radius, 0.15]]
     x[6:20] = x[6] + np.arange(14)[:, None] * np.array([radius, 0.0]) * 0.999  # a row along faces
     x = np.clip(x, [0, 0], [0.5, 0.3])
-    pairs, dest, start, _, _ = _grid_pairs(x, radius, domain)
+    pairs, dest, start, _, _ = _grid_pairs(x, radius, domain, sub)
     assert pairs == neighbour_pairs_np(x, radius)
     assert sorted(dest) == list(range(len(x)))    # every particle appears exactly once
 

@@ -1,0 +1,166 @@
+"""Benchmark one time step of the solver on any backend.
+
+    python tools/benchmark.py [--config configs/lobovsky_03.toml] [--arch cpu|cuda|vulkan|metal|gpu]
+                              [--steps N] [--set KEY=VALUE ...] [--threads N] [--json FILE]
+    python tools/benchmark.py --scaling 1 2 4     # dx, dx/2, dx/4: 4x and 16x the particles
+
+Compilation and a warm-up come first and are reported apart; ``ti.sync()`` is called before
+every clock read. Prints backend, precision, particle counts, mean neighbours, wall seconds,
+particle-steps per second (all particles, and fluid particles only), pair interactions per
+second, the share of time per kernel and the peak memory. On the CPU it uses 2 threads unless
+told otherwise. With --scaling every size runs in a fresh process, so the peak memory of each
+is its own.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def _sync():
+    import taichi as ti
+    ti.sync()
+
+
+def _timed(fn, n: int) -> float:
+    _sync()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    _sync()
+    return (time.perf_counter() - t0) / n
+
+
+def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None) -> dict:
+    from taichi_sph import backend
+    from taichi_sph.config import load_scene
+
+    scene = load_scene(config, overrides)
+    t0 = time.perf_counter()
+    info = backend.init(arch, scene.numerics.precision, threads=threads)
+    from taichi_sph.solver import Solver
+
+    solver = Solver(scene, is_cpu=info["is_cpu"])
+    solver.start()
+    for k in range(5):                         # compiles every kernel of a step
+        solver.step(0 if k == 0 else -1)
+    solver.shepard()
+    _sync()
+    compile_s = time.perf_counter() - t0
+    for k in range(20):                        # warm-up
+        solver.step(0 if k % 5 == 0 else -1)
+    _sync()
+    interval = scene.sensors.interval
+    t0 = time.perf_counter()
+    for k in range(steps):
+        solver.step(0 if k % interval == 0 else -1)
+    _sync()
+    wall = time.perf_counter() - t0
+    n_rep = max(10, min(200, steps // 5))
+    parts = {
+        "neighbour grid": _timed(solver.sort, n_rep),
+        "wall extrapolation": _timed(solver.extrapolate_walls, n_rep),
+        "rates": _timed(solver.compute_rates, n_rep),
+        "integrator": _timed(solver.integrate, n_rep),
+        "sensors": _timed(lambda: solver.sample_sensors(0), n_rep) / interval,
+        "shepard": (_timed(solver.shepard, max(n_rep // 5, 5)) / max(scene.numerics.shepard_interval, 1)
+                    if scene.numerics.shepard_interval else 0.0),
+    }
+    total = sum(parts.values())
+    neigh = solver.mean_neighbours()
+    diag = solver.check()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    device_mem = None   # Taichi 1.7 exposes no device-memory query; the CUDA driver would have to be asked
+    n_all = solver.n
+    out = {
+        "config": str(config), "overrides": overrides, "arch": info["arch"], "requested_arch": arch,
+        "threads": info["threads"] if info["is_cpu"] else None,
+        "precision": scene.numerics.precision, "n_fluid": solver.n_fluid, "n_wall": solver.n_wall,
+        "mean_neighbours": neigh, "steps": steps, "wall_s": wall, "compile_s": compile_s,
+        "step_ms": wall / steps * 1e3,
+        "particle_steps_per_s": n_all * steps / wall,
+        "fluid_particle_steps_per_s": solver.n_fluid * steps / wall,
+        "pair_interactions_per_s": solver.n_fluid * neigh * steps / wall,
+        "kernel_share": {k: v / total for k, v in parts.items()},
+        "kernel_ms": {k: v * 1e3 for k, v in parts.items()},
+        "peak_host_memory_mb": rss / 2 ** 20,
+        "peak_device_memory_mb": device_mem,
+        "stable": diag.non_finite == 0,
+    }
+    return out
+
+
+def report(r: dict) -> str:
+    lines = [
+        f"backend {r['arch']} (asked {r['requested_arch']})"
+        + (f", {r['threads']} threads" if r["threads"] else "") + f", precision {r['precision']}",
+        f"particles: {r['n_fluid']} fluid + {r['n_wall']} wall; mean neighbours {r['mean_neighbours']:.1f}",
+        f"{r['steps']} steps in {r['wall_s']:.2f} s ({r['step_ms']:.2f} ms/step); compile + set-up {r['compile_s']:.1f} s",
+        f"particle-steps/s: {r['particle_steps_per_s'] / 1e6:.2f} M all, "
+        f"{r['fluid_particle_steps_per_s'] / 1e6:.2f} M fluid; "
+        f"pair interactions/s: {r['pair_interactions_per_s'] / 1e6:.1f} M",
+        "time per kernel: " + ", ".join(f"{k} {100 * v:.1f} % ({r['kernel_ms'][k]:.2f} ms)"
+                                        for k, v in r["kernel_share"].items()),
+        f"peak host memory {r['peak_host_memory_mb']:.0f} MiB"
+        + (f", device {r['peak_device_memory_mb']:.0f} MiB" if r["peak_device_memory_mb"] else
+           ", device memory: not reported by Taichi on this backend"),
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--config", default=str(REPO / "configs" / "lobovsky_03.toml"))
+    p.add_argument("--arch", default="cpu")
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--set", dest="overrides", action="append", default=[])
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default 2)")
+    p.add_argument("--json", type=Path)
+    p.add_argument("--scaling", type=float, nargs="*", metavar="REFINE",
+                   help="run at dx / REFINE for each value, each in its own process")
+    a = p.parse_args(argv)
+    threads = a.threads or (2 if a.arch == "cpu" else None)
+    if a.scaling:
+        from taichi_sph.config import load_scene
+        dx = load_scene(a.config, a.overrides).numerics.dx
+        rows = []
+        for refine in a.scaling:
+            cmd = [sys.executable, __file__, "--config", a.config, "--arch", a.arch, "--steps", str(a.steps),
+                   "--json", "/dev/stdout", *sum((["--set", o] for o in a.overrides), []),
+                   "--set", f"numerics.dx={dx / refine!r}"] + (["--threads", str(threads)] if threads else [])
+            res = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "TI_LOG_LEVEL": "error"})
+            if res.returncode:
+                print(res.stderr, file=sys.stderr)
+                return res.returncode
+            rows.append(json.loads(res.stdout[res.stdout.index("{"):res.stdout.rindex("}") + 1]))
+        print(f"{'particles':>10} {'fluid':>8} {'ms/step':>9} {'ns/particle-step':>17} {'M fluid-steps/s':>16} {'peak MiB':>9} {'B/particle':>11}")
+        for r in rows:
+            n = r["n_fluid"] + r["n_wall"]
+            print(f"{n:>10} {r['n_fluid']:>8} {r['step_ms']:>9.2f} {r['step_ms'] * 1e6 / n:>17.1f} "
+                  f"{r['fluid_particle_steps_per_s'] / 1e6:>16.2f} {r['peak_host_memory_mb']:>9.0f} "
+                  f"{r['peak_host_memory_mb'] * 2 ** 20 / n:>11.0f}")
+        if a.json:
+            a.json.write_text(json.dumps(rows, indent=2))
+        return 0
+    r = benchmark(a.config, a.arch, a.steps, a.overrides, threads)
+    if a.json:
+        text = json.dumps(r, indent=2)
+        if str(a.json) == "/dev/stdout":
+            print(text)
+            return 0
+        a.json.write_text(text)
+    print(report(r))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
