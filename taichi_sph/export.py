@@ -1,0 +1,178 @@
+"""CSV export of a run's sensor signals and wall forces.
+
+::
+
+    python -m taichi_sph.export runs/lobovsky_03/run.h5 --csv out/          # default tau
+    python -m taichi_sph.export RUN.h5 --csv out/ --tau 0.001               # tau in seconds
+    python -m taichi_sph.export RUN.h5 --csv out/ --tau-T 0.01              # tau in units of T
+
+writes into the folder
+
+``sensors.csv``
+    one row per sensor: name, group (the array's name, or the point sensor's own), wall,
+    x and y (m), area (m^2 per metre of depth; 0 for point sensors), X and Y (eq. 17).
+``sensors_raw.csv``
+    the raw signals, eq. (14), as the solver recorded them (a reading that is not finite,
+    i.e. a sensor with no fluid in reach, is written as 0, the free-surface pressure):
+    columns ``t_s``, ``T``, then ``<name>_Pa`` for every sensor, then ``<name>_P``.
+``sensors_filtered.csv``
+    the same after the zero-phase Gaussian time filter of eq. (15) with the smoothing period
+    tau stated in the header (default ``post.DEFAULT_TAU_T`` in units of T).
+``force_<array>.csv``
+    for every sensor array (a group of positive area): the wall force of eq. (16), raw and
+    filtered, in N per metre of depth, and Phi = 2 F / (rho0 g y0^2) of eq. (17):
+    columns ``t_s``, ``T``, ``F_raw_N_per_m``, ``F_filtered_N_per_m``, ``Phi_raw``,
+    ``Phi_filtered``.
+
+Each file starts with ``#`` lines naming the run, the units and the scaling (rho0, g, y0,
+hence rho0 g y0 and sqrt(y0/g)), then one line of column names, then comma-separated
+numbers (``numpy.loadtxt(f, delimiter=",", skiprows=...)``, ``pandas.read_csv(f,
+comment="#")``). Errors (missing or foreign file, bad tau) print one line and exit with 2.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from taichi_sph import post
+from taichi_sph.runfile import RunFileError
+
+FMT = "%.10g"
+
+
+class ExportError(ValueError):
+    """An export request that cannot be carried out."""
+
+
+def _safe(name: str) -> str:
+    """A file-name-safe version of a group name."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "group"
+
+
+def _header(res: post.Results, what: str, tau: bool = False) -> list[str]:
+    s = res.scaling
+    lines = [f"taichi_sph {what}",
+             f"run: {res.path} (scene {res.attrs.get('name', '?')!s}, status {res.attrs.get('status', '?')!s})",
+             "units: t_s = time in s; T = t sqrt(g/y0); *_Pa = gauge pressure in Pa; "
+             "*_P = p / (rho0 g y0); F in N per metre of depth; Phi = 2 F / (rho0 g y0^2)",
+             f"scaling, eq. (17): rho0 = {s.rho0:g} kg/m^3, g = {s.g:g} m/s^2, y0 = {s.y0:g} m, "
+             f"x0 = {s.x0:g} m: rho0 g y0 = {s.p_scale:.6g} Pa, sqrt(y0/g) = {s.t_scale:.6g} s, "
+             f"rho0 g y0^2 / 2 = {s.F_scale:.6g} N/m"]
+    if tau:
+        lines.append(f"filter, eq. (15): Gaussian in time, smoothing period tau = {res.tau:.6g} s "
+                     f"(tau sqrt(g/y0) = {res.tau_T:.6g}), truncated at 3 tau, zero phase")
+    if res.n_nonfinite:
+        lines.append(f"note: {res.n_nonfinite} raw readings were not finite (no fluid in reach) "
+                     "and are written as 0")
+    return ["# " + line for line in lines]
+
+
+def _write(path: Path, comments: list[str], columns: list[str], data: np.ndarray) -> Path:
+    buf = io.StringIO()
+    buf.write("\n".join(comments) + "\n")
+    csv.writer(buf, lineterminator="\n").writerow(columns)
+    if data.size:
+        np.savetxt(buf, data, delimiter=",", fmt=FMT)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(buf.getvalue(), encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+def export_csv(run_path, out_dir, *, tau: float | None = None) -> list[Path]:
+    """Write the CSV files described in the module docstring; returns their paths.
+
+    ``tau``: smoothing period of eq. (15) in seconds (None: ``post.DEFAULT_TAU_T`` in units
+    of T; 0: no filtering).
+    """
+    if tau is not None and not (math.isfinite(tau) and tau >= 0):
+        raise ExportError(f"tau must be a non-negative number of seconds, not {tau!r}")
+    res = post.load_results(run_path, tau=tau)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    s = res.scaling
+    n = len(res.t)
+    written = []
+
+    rows = [[nm, g, w, f"{x:.10g}", f"{y:.10g}", f"{a:.10g}", f"{s.X(x):.10g}", f"{s.Y(y):.10g}"]
+            for nm, g, w, (x, y), a in zip(res.names, res.group, res.wall, res.position, res.area)]
+    buf = io.StringIO()
+    buf.write("\n".join(_header(res, "sensor table")) + "\n")
+    wr = csv.writer(buf, lineterminator="\n")
+    wr.writerow(["name", "group", "wall", "x_m", "y_m", "area_m2", "X", "Y"])
+    wr.writerows(rows)
+    (out / "sensors.csv").write_text(buf.getvalue(), encoding="utf-8")
+    written.append(out / "sensors.csv")
+
+    columns = (["t_s", "T"] + [f"{nm}_Pa" for nm in res.names] + [f"{nm}_P" for nm in res.names])
+    for kind, p, P, filtered in (("raw", res.p_raw, res.P_raw, False), ("filtered", res.p, res.P, True)):
+        data = np.column_stack([res.t, res.T, p, P]) if n else np.empty((0, len(columns)))
+        what = ("sensor signals, raw (eq. 14 as recorded)" if not filtered else
+                "sensor signals, filtered with eq. (15)")
+        written.append(_write(out / f"sensors_{kind}.csv", _header(res, what, tau=filtered), columns, data))
+
+    used = set()
+    for g in res.force:
+        name = _safe(g)
+        while name in used:
+            name += "_"
+        used.add(name)
+        data = np.column_stack([res.t, res.T, res.force_raw[g], res.force[g], res.Phi_raw[g], res.Phi[g]])
+        area = res.area[res.groups[g]].sum()
+        comments = _header(res, f"wall force of the sensor array {g!r}, eq. (16)", tau=True)
+        comments.append(f"# array: {len(res.groups[g])} sensors on the {res.wall[res.groups[g][0]] or '?'} "
+                        f"wall, total area {area:.6g} m^2 per metre of depth")
+        written.append(_write(out / f"force_{name}.csv", comments,
+                              ["t_s", "T", "F_raw_N_per_m", "F_filtered_N_per_m", "Phi_raw", "Phi_filtered"],
+                              data))
+    return written
+
+
+def read_csv(path) -> tuple[list[str], dict[str, np.ndarray]]:
+    """(comment lines, {column: values}) of a numeric CSV written by :func:`export_csv`."""
+    comments, lines = [], []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            (comments if line.startswith("#") else lines).append(line)
+    columns = next(csv.reader(lines[:1]))
+    data = np.loadtxt(io.StringIO("".join(lines[1:])), delimiter=",", ndmin=2)
+    data = data.reshape(-1, len(columns))
+    return [c.rstrip("\n") for c in comments], {c: data[:, j] for j, c in enumerate(columns)}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m taichi_sph.export",
+                                description="Export a run's sensor signals and wall forces as CSV.")
+    p.add_argument("run", help="the run file (run.h5)")
+    p.add_argument("--csv", required=True, metavar="DIR", help="output folder of the CSV files")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--tau", type=float, help="smoothing period of the time filter, s")
+    g.add_argument("--tau-T", type=float, dest="tau_T",
+                   help=f"smoothing period in units of T (default {post.DEFAULT_TAU_T})")
+    args = p.parse_args(argv)
+    prog = "taichi_sph.export"
+    try:
+        tau = args.tau
+        if args.tau_T is not None:
+            if not (math.isfinite(args.tau_T) and args.tau_T >= 0):
+                raise ExportError(f"--tau-T must be a non-negative number, not {args.tau_T!r}")
+            from taichi_sph.runfile import RunFile
+            with RunFile(args.run) as run:
+                tau = float(post.Scaling.from_attrs(run.attrs).t_from_T(args.tau_T))
+        for path in export_csv(args.run, args.csv, tau=tau):
+            print(f"wrote {path}")
+        return 0
+    except (RunFileError, ExportError, KeyError) as exc:   # KeyError: attributes missing
+        print(f"{prog}: error: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""CSV export of the sensor signals and wall forces: a round trip through a synthetic run."""
+import numpy as np
+import pytest
+
+from taichi_sph import export, post
+from taichi_sph.runfile import RunWriter
+
+RHO0, G, X0, Y0 = 1000.0, 9.81, 0.6, 0.3
+
+
+@pytest.fixture(scope="module")
+def run_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("run") / "run.h5"
+    ys = np.array([0.003, 0.015, 0.05, 0.15, 0.25])
+    sensors = dict(names=["P1", "P2", "w0", "w1", "w2"], position=np.stack([np.full(5, 1.61), ys], 1),
+                   area=[0, 0, 0.1, 0.1, 0.1], group=["P1", "P2", "right wall", "right wall", "right wall"],
+                   wall=["right"] * 5)
+    attrs = dict(name="csv", dx=0.01, rho0=RHO0, g=G, column_width=X0, column_height=Y0,
+                 wall_x=1.61, config_toml="")
+    w = RunWriter.create(path, attrs, sensors, np.zeros((1, 2)), 10)
+    t = np.arange(400) * 1e-4
+    rng = np.random.default_rng(1)
+    p = RHO0 * G * np.clip(Y0 - ys, 0, None)[None, :] * (1 + 0.5 * np.sin(40 * t))[:, None]
+    p = p + rng.normal(0, 50, p.shape)
+    p[5, 1] = np.nan                                # a sensor with no fluid in reach
+    w.append_sensors(t, np.arange(400) * 5, p.astype("f4"))
+    w.close()
+    return path
+
+
+def test_csv_round_trip(run_path, tmp_path):
+    tau = 2e-3
+    paths = export.export_csv(run_path, tmp_path, tau=tau)
+    assert sorted(p.name for p in paths) == ["force_right_wall.csv", "sensors.csv",
+                                             "sensors_filtered.csv", "sensors_raw.csv"]
+    res = post.load_results(run_path, tau=tau)
+    for kind, p, P in (("raw", res.p_raw, res.P_raw), ("filtered", res.p, res.P)):
+        comments, cols = export.read_csv(tmp_path / f"sensors_{kind}.csv")
+        text = "\n".join(comments)
+        assert "rho0 = 1000 kg/m^3, g = 9.81 m/s^2, y0 = 0.3 m" in text
+        assert "rho0 g y0 = 2943 Pa" in text and "Pa" in text
+        assert ("tau = 0.002 s" in text) == (kind == "filtered")
+        np.testing.assert_allclose(cols["t_s"], res.t, rtol=1e-9)
+        np.testing.assert_allclose(cols["T"], res.t * np.sqrt(G / Y0), rtol=1e-9)
+        for j, name in enumerate(res.names):
+            np.testing.assert_allclose(cols[f"{name}_Pa"], p[:, j], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(cols[f"{name}_P"], P[:, j], rtol=1e-9, atol=1e-12)
+    _, raw = export.read_csv(tmp_path / "sensors_raw.csv")
+    assert raw["P2_Pa"][5] == 0.0                   # the NaN reading, written as 0
+    comments, force = export.read_csv(tmp_path / "force_right_wall.csv")
+    F = (res.p_raw[:, 2:] * 0.1).sum(axis=1)        # eq. (16) by hand
+    np.testing.assert_allclose(force["F_raw_N_per_m"], F, rtol=1e-9)
+    np.testing.assert_allclose(force["Phi_raw"], 2 * F / (RHO0 * G * Y0**2), rtol=1e-9)
+    np.testing.assert_allclose(force["F_filtered_N_per_m"], res.force["right wall"], rtol=1e-9)
+    np.testing.assert_allclose(force["Phi_filtered"], res.Phi["right wall"], rtol=1e-9)
+    assert any("N per metre of depth" in c for c in comments)
+
+
+def test_cli(run_path, tmp_path, capsys):
+    assert export.main([str(run_path), "--csv", str(tmp_path), "--tau-T", "0.01"]) == 0
+    comments, _ = export.read_csv(tmp_path / "sensors_filtered.csv")
+    assert any("tau sqrt(g/y0) = 0.01)" in c for c in comments)
+    assert export.main([str(tmp_path / "nope.h5"), "--csv", str(tmp_path)]) == 2
+    assert export.main([str(run_path), "--csv", str(tmp_path), "--tau", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "no such file" in err and "tau must be" in err and "Traceback" not in err
