@@ -1,0 +1,905 @@
+"""Offline renders of a run file: PNG frames in the style of the paper, GIF/MP4, report figures.
+
+Nothing here needs Taichi, a GPU or a display: matplotlib is used through its Agg canvas
+only (``matplotlib.figure.Figure``; pyplot is never imported), so the commands run on a
+head-less server and inside a notebook alike. A run file can be rendered while the solver is
+still writing it (the reader opens it in SWMR mode).
+
+Frames
+------
+::
+
+    python -m taichi_sph.render runs/lobovsky_03/run.h5                  # pressure, every frame
+    python -m taichi_sph.render RUN.h5 --field velocity --every 5 --gif
+    python -m taichi_sph.render RUN.h5 --window 2.5 3.5 0 1.2 --at 2.45 3.1 --size 1280 720
+    python -m taichi_sph.render RUN.h5 --workers 2 --mp4 --fps 25
+
+write ``DIR/frame_00000.png``, ``frame_00001.png``, ... (numbered in the order rendered;
+default ``DIR`` is ``renders/<scene name>/``) and optionally ``DIR/<field>.gif`` and
+``DIR/<field>.mp4`` (the MP4 needs ``pip install imageio-ffmpeg``). The look is that of the
+paper's Figs. 8-18: fluid particles as small dots coloured by a non-dimensional field, eq. (17),
+
+    pressure   P = p / (rho0 g y0)        (default)
+    velocity   V = |v| / sqrt(g y0)
+    density    rho / rho0
+
+on non-dimensional axes X = x / y0, Y = y / y0 with equal aspect, the wall particles in grey,
+a colour bar with its label and the time T = t sqrt(g / y0) on each frame. ``--window X0 X1
+Y0 Y1`` (non-dimensional) makes a close-up, e.g. near the impacted wall; the default shows
+the walls and the initial column. ``--at T ...`` renders the frames nearest the given times
+instead of ``--every N``.
+
+The colour range is fixed over the whole sequence, so that frames can be compared: either
+``--vmin/--vmax`` (in the units of the field), or from the data inside the window over all
+frames rendered: the largest per-frame 99.9th percentile (single-particle spikes would
+otherwise wash out the picture; values beyond the range get the end colours, and the colour
+bar shows an arrow), with 0 as the lower end for P and V and the smallest 0.1th percentile
+for the density.
+
+Each frame is rasterised straight into an RGB array (each particle a disc whose diameter is
+the particle spacing dx at the frame's zoom, higher values drawn on top) and blitted into one
+reused matplotlib figure that holds the axes, the colour bar and the time label; ``--workers
+N`` spreads the frames over N processes, each opening the run file itself.
+``tools/bench_render.py`` measures the frames per second.
+
+Report figures
+--------------
+``--figure force`` (Fig. 7: Phi(T) of each sensor array), ``--figure wallmap`` (Fig. 14: the
+filtered P(T, Y) on the downstream wall's sensor array) and ``--figure sensors`` (Figs. 5-6:
+P(T) of the point sensors) write ``DIR/force.png``, ``DIR/wallmap.png``, ``DIR/sensors.png``.
+The library functions :func:`figure_force`, :func:`figure_wallmap` and
+:func:`figure_sensors` return the matplotlib ``Figure``; :func:`figure_sensors` takes
+experimental curves to overlay (``experiment={"P1": (T, P), ...}``), and
+:func:`figure_force` takes several runs (one curve per case, as in Fig. 7).
+
+Errors (a missing or foreign file, an unknown field, an empty window, ...) are printed as one
+line and the command exits with status 2.
+
+Library use::
+
+    from taichi_sph.render import render_frames
+    paths = render_frames("runs/x/run.h5", "renders/x", field="pressure", every=2, workers=2)
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field as dc_field, replace
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+
+from taichi_sph.runfile import RunFile, RunFileError, RunWriter
+
+FIELD_NAMES = ("pressure", "velocity", "density")
+FIELD_LABELS = {"pressure": r"$P$ (1)", "velocity": r"$V$ (1)", "density": r"$\rho/\rho_0$ (1)"}
+FIGURES = ("frames", "force", "wallmap", "sensors")
+BACKGROUND = (255, 255, 255)
+WALL_COLOUR = (150, 150, 150)
+
+
+class RenderError(ValueError):
+    """A render request that cannot be carried out (unknown field, empty window, ...)."""
+
+
+# ----------------------------------------------------------------------------- scaling
+@dataclass(frozen=True)
+class Units:
+    """The scales of eq. (17), taken from the run file's root attributes."""
+    rho0: float
+    g: float
+    y0: float
+
+    @classmethod
+    def of(cls, attrs: dict) -> "Units":
+        try:
+            return cls(float(attrs["rho0"]), float(attrs["g"]), float(attrs["column_height"]))
+        except KeyError as exc:
+            raise RunFileError(f"the run file lacks the root attribute {exc.args[0]!r}") from None
+
+    @property
+    def time(self) -> float:       # s per unit of T
+        return math.sqrt(self.y0 / self.g)
+
+    @property
+    def pressure(self) -> float:   # Pa per unit of P
+        return self.rho0 * self.g * self.y0
+
+    @property
+    def velocity(self) -> float:   # m/s per unit of V
+        return math.sqrt(self.g * self.y0)
+
+
+def field_values(frame: dict, field: str, units: Units) -> np.ndarray:
+    """The non-dimensional field of one frame: P, V or rho/rho0 per fluid particle."""
+    if field == "pressure":
+        return np.asarray(frame["pressure"], dtype=np.float32) / np.float32(units.pressure)
+    if field == "velocity":
+        v = np.asarray(frame["velocity"], dtype=np.float32)
+        return np.hypot(v[:, 0], v[:, 1]) / np.float32(units.velocity)
+    if field == "density":
+        return np.asarray(frame["density"], dtype=np.float32) / np.float32(units.rho0)
+    raise RenderError(f"unknown field {field!r}; choose one of {', '.join(FIELD_NAMES)}")
+
+
+def check_field(field: str) -> str:
+    if field not in FIELD_NAMES:
+        raise RenderError(f"unknown field {field!r}; choose one of {', '.join(FIELD_NAMES)}")
+    return field
+
+
+# ----------------------------------------------------------------------------- rasterising
+def disc_offsets(diameter_px: float) -> np.ndarray:
+    """Integer pixel offsets (drow, dcol) of a dot of the given diameter, centre included.
+
+    Below 2.5 pixels the dot is a square of ceil(diameter) pixels (a disc that small would
+    leave gaps between neighbours and the fluid would look striped); above, a disc.
+    """
+    d = max(float(diameter_px), 1.0)
+    if d < 2.5:
+        side = int(math.ceil(d - 1e-9))
+        o = np.arange(side) - (side - 1) // 2
+        dr, dc = np.meshgrid(o, o, indexing="ij")
+        return np.stack([dr.ravel(), dc.ravel()], axis=1)
+    r = d / 2.0
+    n = int(math.floor(r))
+    o = np.arange(-n, n + 1)
+    dr, dc = np.meshgrid(o, o, indexing="ij")
+    inside = dr**2 + dc**2 <= r * r + 1e-9
+    return np.stack([dr[inside], dc[inside]], axis=1)
+
+
+def colour_table(cmap: str, n: int = 256) -> np.ndarray:
+    """(n, 3) uint8 colours of a matplotlib colour map, binned as matplotlib bins them."""
+    try:
+        cm = colormaps[cmap]
+    except KeyError:
+        raise RenderError(f"unknown colour map {cmap!r}") from None
+    return np.round(cm(np.linspace(0.0, 1.0, n))[:, :3] * 255).astype(np.uint8)
+
+
+def colour_index(values: np.ndarray, vmin: float, vmax: float, n: int = 256) -> np.ndarray:
+    """Bin of each value in an n-colour table (vmin -> 0, vmax and above -> n - 1)."""
+    t = (np.asarray(values, dtype=np.float64) - vmin) / (vmax - vmin)
+    return np.clip(np.floor(t * n), 0, n - 1).astype(np.intp)
+
+
+@dataclass(frozen=True)
+class PixelMap:
+    """Maps non-dimensional (X, Y) to the pixels of a (height, width) raster of a window."""
+    window: tuple[float, float, float, float]   # X0, X1, Y0, Y1
+    width: int
+    height: int
+
+    def to_pixels(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x0, x1, y0, y1 = self.window
+        col = np.floor((X - x0) * (self.width / (x1 - x0))).astype(np.intp)
+        row = np.floor((y1 - Y) * (self.height / (y1 - y0))).astype(np.intp)
+        return row, col
+
+    def pixels_per_unit(self) -> float:
+        return self.width / (self.window[1] - self.window[0])
+
+
+def splat(image: np.ndarray, row: np.ndarray, col: np.ndarray, colours: np.ndarray,
+          offsets: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
+    """Draw discs into ``image`` (h, w, 3) in place: disc i at (row[i], col[i]) in colours[i].
+
+    Where discs overlap, the one later in ``order`` (default: index order) wins, so drawing
+    with ``order = argsort(values)`` puts the highest values on top. Pixels off the image are
+    dropped.
+    """
+    h, w = image.shape[:2]
+    n = len(row)
+    if n == 0:
+        return image
+    rank = np.empty(n, dtype=np.int32)
+    rank[np.arange(n) if order is None else order] = np.arange(n)
+    rr = row[:, None] + offsets[None, :, 0]
+    cc = col[:, None] + offsets[None, :, 1]
+    ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+    flat = (rr * w + cc)[ok]
+    owner = np.broadcast_to(rank[:, None], rr.shape)[ok]
+    top = np.full(h * w, -1, dtype=np.int32)
+    np.maximum.at(top, flat, owner)
+    hit = np.flatnonzero(top >= 0)
+    by_rank = np.empty(n, dtype=np.intp)
+    by_rank[rank] = np.arange(n)
+    image.reshape(-1, 3)[hit] = colours[by_rank[top[hit]]]
+    return image
+
+
+# ----------------------------------------------------------------------------- frame plan
+@dataclass
+class FrameSettings:
+    """Everything a worker needs to draw frames of one run the same way."""
+    field: str = "pressure"
+    window: tuple[float, float, float, float] | None = None   # X0 X1 Y0 Y1; None = whole tank
+    size: tuple[int, int] = (1280, 720)                       # W H, pixels
+    vmin: float | None = None
+    vmax: float | None = None
+    cmap: str = "jet"
+    dot_scale: float = 1.0          # dot diameter / particle spacing at the frame's zoom
+    extend: str = "neither"         # colour-bar arrows: "neither", "min", "max", "both"
+    png_compression: int = 1        # zlib level of the PNG files (1: fast, 9: small)
+
+
+def default_window(run: RunFile, units: Units) -> tuple[float, float, float, float]:
+    """The walls and the fluid of the first frame, with a margin of two particle spacings."""
+    pts = [run.wall_position()]
+    if run.n_frames:
+        pts.append(np.asarray(run.frame(0)["position"], dtype=np.float64))
+    pts = np.concatenate([p.reshape(-1, 2) for p in pts])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) == 0:
+        raise RenderError(f"{run.path}: no walls and no frames, so there is nothing to frame; "
+                          "give --window")
+    m = 2.0 * float(run.attrs.get("dx", 0.0)) / units.y0
+    lo, hi = pts.min(axis=0) / units.y0 - m, pts.max(axis=0) / units.y0 + m
+    if hi[0] - lo[0] <= 0 or hi[1] - lo[1] <= 0:
+        hi = np.maximum(hi, lo + 1.0)
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+
+def check_window(window) -> tuple[float, float, float, float]:
+    x0, x1, y0, y1 = (float(v) for v in window)
+    if not all(math.isfinite(v) for v in (x0, x1, y0, y1)):
+        raise RenderError(f"the window {window} is not finite")
+    if x0 >= x1 or y0 >= y1:
+        raise RenderError(f"empty window X {x0:g}..{x1:g}, Y {y0:g}..{y1:g}: "
+                          "need X0 < X1 and Y0 < Y1")
+    return x0, x1, y0, y1
+
+
+def select_frames(times_T: np.ndarray, every: int = 1, at: list[float] | None = None) -> list[int]:
+    """Frame indices: every ``every``-th frame, or the frame nearest each time in ``at`` (T)."""
+    n = len(times_T)
+    if n == 0:
+        return []
+    if at:
+        return [int(np.argmin(np.abs(times_T - T))) for T in at]
+    if every < 1:
+        raise RenderError(f"--every must be at least 1, not {every}")
+    return list(range(0, n, every))
+
+
+def plan_frames(run: RunFile, settings: FrameSettings, frames: list[int]) -> FrameSettings:
+    """Fix the window and the colour range over the given frames (one pass over them).
+
+    Raises RenderError when no fluid particle is inside the window in any of the frames.
+    """
+    check_field(settings.field)
+    units = Units.of(run.attrs)
+    window = check_window(settings.window if settings.window is not None
+                          else default_window(run, units))
+    x0, x1, y0, y1 = window
+    lo, hi, vmax_all, vmin_all, seen = [], [], -np.inf, np.inf, 0
+    for k in frames:
+        fr = run.frame(k)
+        X = fr["position"][:, 0] / units.y0
+        Y = fr["position"][:, 1] / units.y0
+        inside = (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+        v = field_values(fr, settings.field, units)[inside]
+        v = v[np.isfinite(v)]
+        if len(v) == 0:
+            continue
+        seen += 1
+        lo.append(np.percentile(v, 0.1))
+        hi.append(np.percentile(v, 99.9))
+        vmax_all, vmin_all = max(vmax_all, float(v.max())), min(vmin_all, float(v.min()))
+    if frames and seen == 0:
+        raise RenderError(f"empty window: no fluid particle lies inside X {x0:g}..{x1:g}, "
+                          f"Y {y0:g}..{y1:g} in any of the {len(frames)} frames to render")
+    vmin, vmax = settings.vmin, settings.vmax
+    if vmin is None:
+        vmin = 0.0 if settings.field in ("pressure", "velocity") else float(min(lo))
+    if vmax is None:
+        vmax = float(max(hi)) if hi else 1.0
+    if not vmax > vmin:
+        vmax = vmin + (abs(vmin) * 0.01 or 1.0)
+    below, above = seen and vmin_all < vmin, seen and vmax_all > vmax
+    extend = {(False, False): "neither", (True, False): "min",
+              (False, True): "max", (True, True): "both"}[(bool(below), bool(above))]
+    return replace(settings, window=window, vmin=float(vmin), vmax=float(vmax), extend=extend)
+
+
+# ----------------------------------------------------------------------------- the frame figure
+class FrameRenderer:
+    """Draws frames of one run into one reused figure (axes, colour bar and time label).
+
+    ``settings`` must be planned (window and colour range fixed, see :func:`plan_frames`).
+    The static parts are drawn once (``self.static``); :meth:`draw` pastes the particle
+    raster of a frame into the axes box and adds the time label. (``self.fig`` itself holds
+    no particles: save what :meth:`draw` returns, as :meth:`save` does.)
+    """
+
+    def __init__(self, attrs: dict, walls: np.ndarray, settings: FrameSettings):
+        if settings.window is None or settings.vmin is None or settings.vmax is None:
+            raise ValueError("FrameRenderer needs planned settings (see plan_frames)")
+        self.s = settings
+        self.units = Units.of(attrs)
+        self.dx = float(attrs.get("dx", 0.0))
+        W, H = (int(v) for v in settings.size)
+        if W < 64 or H < 48:
+            raise RenderError(f"frame size {W}x{H} is too small (at least 64x48 pixels)")
+        self.lut = colour_table(settings.cmap)
+        dpi = H / 7.2                                # the layout scales with the frame
+        fig = Figure(figsize=(W / dpi, H / dpi), dpi=dpi)
+        fig.patch.set_facecolor("white")
+        canvas = FigureCanvasAgg(fig)
+        px = dpi / 72.0                              # pixels per point
+        left, right_extra, bottom, top = 62 * px, 78 * px, 46 * px, 14 * px
+        cbar_w, gap = 14 * px, 12 * px
+        x0, x1, y0, y1 = settings.window
+        aspect = (x1 - x0) / (y1 - y0)
+        avail_w, avail_h = W - left - right_extra - cbar_w - gap, H - bottom - top
+        if avail_w < 16 or avail_h < 16:
+            raise RenderError(f"frame size {W}x{H} leaves no room for the plot")
+        if avail_w / avail_h > aspect:
+            ah = int(avail_h)
+            aw = max(int(round(ah * aspect)), 1)
+        else:
+            aw = int(avail_w)
+            ah = max(int(round(aw / aspect)), 1)
+        # centre axes + colour bar horizontally, the axes vertically
+        block = aw + gap + cbar_w + right_extra + left
+        ax_l = int(round((W - block) / 2 + left))
+        ax_b = int(round(bottom + (avail_h - ah) / 2))
+        self.pixmap = PixelMap(settings.window, aw, ah)
+        self.origin = (ax_l, ax_b)
+        ax = fig.add_axes((ax_l / W, ax_b / H, aw / W, ah / H))
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_xlabel(r"$X$ (1)")
+        ax.set_ylabel(r"$Y$ (1)")
+        ax.patch.set_visible(False)                  # the raster lies under the axes
+        ax.tick_params(direction="out")
+        cax = fig.add_axes(((ax_l + aw + gap) / W, ax_b / H, cbar_w / W, ah / H))
+        sm = ScalarMappable(Normalize(settings.vmin, settings.vmax), colormaps[settings.cmap])
+        fig.colorbar(sm, cax=cax, extend=settings.extend, label=FIELD_LABELS[settings.field])
+        self.fig, self.ax, self.canvas = fig, ax, canvas
+
+        # the static raster: background and wall particles
+        self.base = np.empty((ah, aw, 3), dtype=np.uint8)
+        self.base[:] = BACKGROUND
+        spacing_px = (self.dx / self.units.y0) * self.pixmap.pixels_per_unit()
+        self.offsets = disc_offsets(settings.dot_scale * spacing_px)
+        walls = np.asarray(walls, dtype=np.float64).reshape(-1, 2) / self.units.y0
+        if len(walls):                               # a closed grey band, whatever the zoom
+            row, col = self.pixmap.to_pixels(walls[:, 0], walls[:, 1])
+            colours = np.broadcast_to(np.asarray(WALL_COLOUR, np.uint8), (len(walls), 3))
+            splat(self.base, row, col, colours, disc_offsets(max(1.2 * spacing_px, 2.0)))
+
+        # The static figure (axes, ticks, colour bar, labels) is drawn once; a frame is this
+        # picture with the particle raster pasted into the axes box, the spines put back over
+        # it, and the time label drawn by matplotlib into its own small box.
+        self.label = ax.text(0.015, 0.975, "$T$ = 888.88", transform=ax.transAxes, ha="left",
+                             va="top", fontsize=11, zorder=5,
+                             bbox=dict(boxstyle="square,pad=0.25", fc="white", ec="0.6", lw=0.6))
+        self.label.set_visible(False)
+        canvas.draw()
+        self.static = np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+        self.box = (slice(H - ax_b - ah, H - ax_b), slice(ax_l, ax_l + aw))   # rows, cols
+        inner = self.static[self.box]
+        self.spines = (inner != 255).any(axis=2)        # spine pixels inside the axes box
+        self.spine_pixels = inner[self.spines]
+        self.label.set_visible(True)
+        renderer = canvas.get_renderer()
+        clean = canvas.copy_from_bbox(fig.bbox)
+        self.label.draw(renderer)                       # the widest label gives the region
+        region = self.label.get_bbox_patch().get_window_extent(renderer).padded(3)
+        canvas.restore_region(clean)
+        self.label_region = canvas.copy_from_bbox(region)
+        self.H = H
+
+    def raster(self, position: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """The (h, w, 3) uint8 particle image of one frame (positions in m, values scaled)."""
+        img = self.base.copy()
+        position = np.asarray(position)
+        values = np.asarray(values)
+        ok = np.isfinite(values) & np.isfinite(position).all(axis=1)
+        if not ok.all():
+            position, values = position[ok], values[ok]
+        X = position[:, 0].astype(np.float64) / self.units.y0
+        Y = position[:, 1].astype(np.float64) / self.units.y0
+        x0, x1, y0, y1 = self.pixmap.window
+        r = (int(np.abs(self.offsets).max()) + 1) / self.pixmap.pixels_per_unit()
+        keep = (X >= x0 - r) & (X <= x1 + r) & (Y >= y0 - r) & (Y <= y1 + r)
+        row, col = self.pixmap.to_pixels(X[keep], Y[keep])
+        values = values[keep]
+        colours = self.lut[colour_index(values, self.s.vmin, self.s.vmax, len(self.lut))]
+        return splat(img, row, col, colours, self.offsets, order=np.argsort(values, kind="stable"))
+
+    def draw(self, frame: dict) -> np.ndarray:
+        """The whole frame as an (H, W, 3) uint8 array."""
+        values = field_values(frame, self.s.field, self.units)
+        out = self.static.copy()
+        inner = out[self.box]
+        inner[...] = self.raster(frame["position"], values)
+        inner[self.spines] = self.spine_pixels
+        # the time label: drawn on the canvas over the (white) static picture, then copied
+        self.label.set_text(f"$T$ = {frame['time'] / self.units.time:.2f}")
+        self.canvas.restore_region(self.label_region)
+        renderer = self.canvas.get_renderer()
+        self.label.draw(renderer)
+        ext = self.label.get_bbox_patch().get_window_extent(renderer)
+        c0, c1 = int(math.floor(ext.x0)), int(math.ceil(ext.x1)) + 1
+        r0, r1 = self.H - int(math.ceil(ext.y1)) - 1, self.H - int(math.floor(ext.y0))
+        buf = np.asarray(self.canvas.buffer_rgba())
+        out[r0:r1, c0:c1] = buf[r0:r1, c0:c1, :3]
+        return out
+
+    def save(self, frame: dict, path) -> Path:
+        from PIL import Image
+
+        path = Path(path)
+        Image.fromarray(self.draw(frame)).save(path, compress_level=self.s.png_compression)
+        return path
+
+
+# ----------------------------------------------------------------------------- frame sequence
+_worker: dict = {}
+
+
+def _worker_init(run_path: str, settings: FrameSettings) -> None:
+    run = RunFile(run_path)
+    _worker["run"] = run
+    _worker["renderer"] = FrameRenderer(run.attrs, run.wall_position(), settings)
+
+
+def _worker_frame(job: tuple[int, str]) -> str:
+    k, path = job
+    run, renderer = _worker["run"], _worker["renderer"]
+    return str(renderer.save(run.frame(k), path))
+
+
+def frame_path(out_dir, i: int) -> Path:
+    return Path(out_dir) / f"frame_{i:05d}.png"
+
+
+def render_frames(run_path, out_dir=None, *, field: str = "pressure", every: int = 1,
+                  at: list[float] | None = None, window=None, size=(1280, 720),
+                  vmin: float | None = None, vmax: float | None = None, cmap: str = "jet",
+                  dot_scale: float = 1.0, workers: int = 1, progress=None) -> list[Path]:
+    """Render frames of a run to ``out_dir/frame_00000.png``...; returns the paths in order.
+
+    ``out_dir`` defaults to ``renders/<scene name>/``. ``progress(done, total)`` is called
+    after each frame when given.
+    """
+    check_field(field)
+    if workers < 1:
+        raise RenderError(f"--workers must be at least 1, not {workers}")
+    with RunFile(run_path) as run:
+        attrs, walls = run.attrs, run.wall_position()
+        units = Units.of(attrs)
+        if run.n_frames == 0:
+            raise RenderError(f"{run.path}: the run holds no frames (output.frame_interval = 0?)")
+        frames = select_frames(run.frame_times / units.time, every, at)
+        settings = FrameSettings(field=field, window=None if window is None else tuple(window),
+                                 size=tuple(int(v) for v in size), vmin=vmin, vmax=vmax,
+                                 cmap=cmap, dot_scale=dot_scale)
+        colour_table(cmap)                           # an unknown map fails before the scan
+        settings = plan_frames(run, settings, frames)
+        out = Path(out_dir) if out_dir is not None else Path("renders") / str(attrs.get("name", "run"))
+        out.mkdir(parents=True, exist_ok=True)
+        jobs = [(k, str(frame_path(out, i))) for i, k in enumerate(frames)]
+        if workers == 1 or len(jobs) <= 1:
+            renderer = FrameRenderer(attrs, walls, settings)
+            done = []
+            for k, p in jobs:
+                done.append(renderer.save(run.frame(k), p))
+                if progress:
+                    progress(len(done), len(jobs))
+            return done
+    # Several workers, each opening the file itself. On Linux they are forked (quick to start,
+    # and nothing here holds the file or a figure open at that point); elsewhere spawned.
+    # A worker that fails raises here (BrokenProcessPool) instead of hanging.
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    ctx = multiprocessing.get_context(method)
+    done = []
+    n = min(workers, len(jobs))
+    with ProcessPoolExecutor(n, mp_context=ctx, initializer=_worker_init,
+                             initargs=(str(run_path), settings)) as pool:
+        chunk = max(1, min(4, len(jobs) // (4 * n)))
+        for p in pool.map(_worker_frame, jobs, chunksize=chunk):
+            done.append(Path(p))
+            if progress:
+                progress(len(done), len(jobs))
+    return done
+
+
+def write_gif(frame_paths, out_path, fps: float = 10.0) -> Path:
+    """An animated GIF of PNG frames, with one palette for all frames (no flicker)."""
+    from PIL import Image
+
+    frame_paths = [Path(p) for p in frame_paths]
+    if not frame_paths:
+        raise RenderError("no frames to put into a GIF")
+    first = Image.open(frame_paths[0]).convert("RGB")
+    palette = first.quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+
+    def frames():
+        for p in frame_paths[1:]:
+            yield Image.open(p).convert("RGB").quantize(palette=palette, dither=Image.Dither.NONE)
+
+    out_path = Path(out_path)
+    first.quantize(palette=palette, dither=Image.Dither.NONE).save(
+        out_path, save_all=True, append_images=frames(), duration=int(round(1000.0 / fps)),
+        loop=0, optimize=False, disposal=1)
+    return out_path
+
+
+def check_mp4_writer() -> None:
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        raise RenderError("--mp4 needs the ffmpeg plugin of imageio: pip install imageio-ffmpeg") \
+            from None
+
+
+def write_mp4(frame_paths, out_path, fps: float = 25.0) -> Path:
+    """An H.264 MP4 of PNG frames (needs imageio-ffmpeg)."""
+    check_mp4_writer()
+    import imageio.v2 as iio
+    from PIL import Image
+
+    frame_paths = [Path(p) for p in frame_paths]
+    if not frame_paths:
+        raise RenderError("no frames to put into an MP4")
+    out_path = Path(out_path)
+    with iio.get_writer(out_path, fps=fps, codec="libx264", quality=8, macro_block_size=1,
+                        pixelformat="yuv420p", ffmpeg_log_level="error") as writer:
+        for p in frame_paths:
+            a = np.asarray(Image.open(p).convert("RGB"))
+            h, w = a.shape[:2]
+            if h % 2 or w % 2:                    # yuv420p needs even sides
+                a = np.pad(a, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+            writer.append_data(a)
+    return out_path
+
+
+# ----------------------------------------------------------------------------- report figures
+def _results(run, tau):
+    """A post.Results from a path (read and filtered now) or a Results as it is."""
+    from taichi_sph import post
+
+    if isinstance(run, post.Results):
+        return run
+    return post.load_results(run, tau=tau)
+
+
+def _report_figure(width: float = 7.0, height: float = 4.0, nrows: int = 1):
+    fig = Figure(figsize=(width, height), dpi=150, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, axes
+
+
+def _case_label(res) -> str:
+    name = str(res.attrs.get("name", res.path.parent.name or res.path.stem))
+    wall_x, x0, y0 = (res.attrs.get(k) for k in ("wall_x", "column_width", "column_height"))
+    try:
+        return f"{name} ($X$ = {(float(wall_x) - float(x0)) / float(y0):.2f}, $A$ = {float(y0) / float(x0):.2f})"
+    except (TypeError, ValueError):
+        return name
+
+
+def downstream_arrays(res) -> list[str]:
+    """The sensor arrays on the downstream (right) wall; all arrays if none is on it."""
+    from taichi_sph import post
+
+    arrays = post.array_groups(res.group, res.area)
+    right = [g for g in arrays if all(res.wall[i] == "right" for i in res.groups[g])]
+    return right or arrays
+
+
+def figure_force(runs, *, tau: float | None = None, groups: list[str] | None = None,
+                 mark_maximum: bool = True) -> Figure:
+    """Fig. 7: the non-dimensional wall force Phi(T), eq. (16)-(17), of one or more runs.
+
+    ``runs``: a path, a ``post.Results`` or a list of them (one curve per case and array).
+    ``groups``: the arrays to plot (default: those on the downstream wall). The global
+    maximum of each curve is marked.
+    """
+    runs = runs if isinstance(runs, (list, tuple)) else [runs]
+    fig, (ax,) = _report_figure()
+    n = 0
+    for run in runs:
+        res = _results(run, tau)
+        chosen = groups or downstream_arrays(res)
+        for g in chosen:
+            if g not in res.force:
+                raise RenderError(f"{res.path}: no sensor array named {g!r}; arrays: "
+                                  f"{', '.join(res.force) or 'none'}")
+            T, Phi = res.T, res.Phi[g]
+            label = _case_label(res) + (f", {g}" if len(chosen) > 1 else "")
+            (line,) = ax.plot(T, Phi, lw=1.2, label=label)
+            if mark_maximum and len(Phi):
+                i = int(np.argmax(Phi))
+                ax.plot(T[i], Phi[i], "o", ms=5, mfc="none", color=line.get_color())
+            n += 1
+    if n == 0:
+        raise RenderError("no sensor array to compute a wall force from (the runs have "
+                          "point sensors only)")
+    ax.set_xlabel(r"$T$ (1)")
+    ax.set_ylabel(r"$\Phi$ (1)")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.set_xlim(left=0)
+    ax.legend(fontsize=8, frameon=False)
+    tau_T = res.tau_T
+    ax.set_title(rf"wall force, filtered with $\tau$ = {res.tau * 1e3:.3g} ms "
+                 rf"($\tau\sqrt{{g/y_0}}$ = {tau_T:.3g})", fontsize=9)
+    return fig
+
+
+def figure_wallmap(run, *, group: str | None = None, tau: float | None = None,
+                   vmin: float | None = 0.0, vmax: float | None = None, cmap: str = "jet",
+                   max_columns: int = 3000) -> Figure:
+    """Fig. 14: the filtered wall pressure P(T, Y) of a sensor array as a colour map.
+
+    ``group``: the array (default: the one on the downstream wall with the most sensors).
+    ``max_columns`` limits the time samples drawn (every n-th filtered sample).
+    """
+    res = _results(run, tau)
+    if group is None:
+        arrays = downstream_arrays(res)
+        if not arrays:
+            raise RenderError(f"{res.path}: the run has no sensor array for a wall map")
+        group = max(arrays, key=lambda g: len(res.groups[g]))
+    if group not in res.groups or len(res.groups[group]) < 2:
+        raise RenderError(f"{res.path}: no sensor array named {group!r} with two or more "
+                          f"sensors; arrays: {', '.join(downstream_arrays(res)) or 'none'}")
+    if len(res.t) < 2:
+        raise RenderError(f"{res.path}: fewer than two sensor samples, nothing to map")
+    ix = res.groups[group]
+    Y = res.scaling.Y(res.position[ix, 1])
+    order = np.argsort(Y)
+    ix, Y = ix[order], Y[order]
+    step = max(1, int(math.ceil(len(res.t) / max_columns)))
+    T = res.T[::step]
+    P = res.P[::step][:, ix]
+    fig, (ax,) = _report_figure(7.0, 3.6)
+    mesh = ax.pcolormesh(T, Y, P.T, shading="nearest", cmap=cmap, vmin=vmin, vmax=vmax,
+                         rasterized=True)
+    fig.colorbar(mesh, ax=ax, label=r"$P$ (1)")
+    ax.set_xlabel(r"$T$ (1)")
+    ax.set_ylabel(r"$Y$ (1)")
+    ax.set_title(f"{_case_label(res)}: pressure on the wall ({group}), "
+                 rf"$\tau\sqrt{{g/y_0}}$ = {res.tau_T:.3g}", fontsize=9)
+    return fig
+
+
+def figure_sensors(run, *, names: list[str] | None = None, tau: float | None = None,
+                   experiment: dict | None = None, raw: bool = True,
+                   experiment_label: str = "experiment") -> Figure:
+    """Figs. 5-6: P(T) of point sensors, one panel each, with an optional overlay.
+
+    ``names``: the sensors (default: every point sensor, i.e. each sensor not in an array).
+    ``experiment``: ``{name: (T, P)}`` non-dimensional arrays drawn over the simulation.
+    ``raw``: also draw the unfiltered signal, thin and light.
+    """
+    from taichi_sph import post
+
+    res = _results(run, tau)
+    if names is None:
+        arrays = set(post.array_groups(res.group, res.area))
+        names = [n for n, g in zip(res.names, res.group) if g not in arrays]
+    if not names:
+        raise RenderError(f"{res.path}: the run has no point sensors; pass names=[...]")
+    for n in names:
+        if n not in res.names:
+            raise RenderError(f"{res.path}: no sensor named {n!r}; sensors: "
+                              f"{', '.join(res.names[:12])}" + (" ..." if len(res.names) > 12 else ""))
+    experiment = experiment or {}
+    fig, axes = _report_figure(7.0, 1.0 + 1.7 * len(names), nrows=len(names))
+    for ax, n in zip(axes, names):
+        i = res.index(n)
+        if raw:
+            ax.plot(res.T, res.P_raw[:, i], lw=0.5, color="0.75", label="raw")
+        ax.plot(res.T, res.P[:, i], lw=1.2, color="C0", label="SPH, filtered")
+        if n in experiment:
+            Te, Pe = (np.asarray(a, dtype=float) for a in experiment[n])
+            ax.plot(Te, Pe, lw=1.0, color="k", label=experiment_label)
+        ax.set_ylabel(rf"$P$ (1)")
+        ax.text(0.01, 0.92, n, transform=ax.transAxes, ha="left", va="top", fontsize=9,
+                fontweight="bold")
+        ax.grid(True, lw=0.4, alpha=0.5)
+    axes[-1].set_xlabel(r"$T$ (1)")
+    axes[0].legend(fontsize=8, frameon=False, loc="upper right")
+    axes[0].set_title(f"{_case_label(res)}, " + rf"$\tau\sqrt{{g/y_0}}$ = {res.tau_T:.3g}",
+                      fontsize=9)
+    return fig
+
+
+def save_figure(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
+
+
+# ----------------------------------------------------------------------------- a demo run
+def write_demo_run(path, *, n_particles: int = 25_000, n_frames: int = 40, t_end: float = 1.0,
+                   n_samples: int = 2000, seed: int = 0) -> Path:
+    """Write a synthetic dam-break-like run (no solver): Lobovsky's tank, y0 = 0.3 m.
+
+    The column slumps to a parabolic wedge whose front runs at the Ritter speed 2 sqrt(g y0)
+    and piles up against the downstream wall, with a hydrostatic pressure plus an impact
+    pulse at the wall; point sensors P1-P4 and an array on the downstream wall read the same
+    synthetic field. It has the layout of a real run and is meant for trying the renderer,
+    the exports and the benchmark, not for physics.
+    """
+    rho0, g, x0, y0, L = 1000.0, 9.81, 0.6, 0.3, 1.61
+    dx = math.sqrt(x0 * y0 / n_particles)
+    # a quasi-random even fill of the unit square (the R2 sequence), mapped onto the shape
+    i = np.arange(int(n_particles))
+    phi = 1.324717957244746
+    u, v = (0.5 + i / phi) % 1.0, (0.5 + i / phi**2) % 1.0
+    c = math.sqrt(g * y0)
+    t_hit = (L - x0) / (2 * c)
+
+    def shape(t):
+        """front x, wedge exponent p and pile-up height at the wall at time t."""
+        front = min(x0 + 2 * c * t, L)
+        p = min(2.0, 4.0 * t / t_hit) if t < t_hit else 2.0 * math.exp(-(t - t_hit) / 0.3)
+        return front, p
+
+    def height(xi, t):
+        """free-surface height above the bed at x = xi"""
+        front, p = shape(t)
+        h = x0 * y0 * (p + 1) / front * np.clip(1 - xi / front, 0.0, 1.0) ** p
+        if t > t_hit:                                           # the jet up the wall
+            h = h + 0.8 * y0 * math.sin(min(math.pi, 2.5 * (t - t_hit))) * np.exp(-((L - xi) / 0.08) ** 2)
+        return h
+
+    def fluid(t):
+        front, p = shape(t)
+        xi = front * (1 - (1 - u) ** (1.0 / (p + 1)))          # area-preserving remap
+        h = height(xi, t)
+        return np.stack([xi, v * h], axis=1), h
+
+    def pressure(pos, h, t):
+        p = rho0 * g * np.maximum(h - pos[:, 1], 0.0)
+        if t > t_hit:
+            amp = 3.0 * rho0 * g * y0 * math.exp(-(t - t_hit) / 0.05)
+            p = p + amp * np.exp(-((L - pos[:, 0]) / 0.03) ** 2 - (pos[:, 1] / 0.05) ** 2)
+        return p
+
+    walls = []
+    for layer in range(3):
+        d = (layer + 0.5) * dx
+        ys = np.arange(-d, 0.6, dx)
+        walls += [np.stack([np.full_like(ys, -d), ys], 1), np.stack([np.full_like(ys, L + d), ys], 1)]
+        xs = np.arange(-3 * dx, L + 3 * dx, dx)
+        walls.append(np.stack([xs, np.full_like(xs, -d)], 1))
+    walls = np.concatenate(walls)
+
+    spacing = 0.01
+    arr_y = np.arange(spacing / 2, 0.6, spacing)
+    names = ["P1", "P2", "P3", "P4"] + [f"right_wall_{i:03d}" for i in range(len(arr_y))]
+    ys = np.concatenate([[0.003, 0.015, 0.030, 0.080], arr_y])
+    sensors = dict(names=names, position=np.stack([np.full_like(ys, L), ys], 1),
+                   area=np.concatenate([np.zeros(4), np.full(len(arr_y), spacing)]),
+                   group=["P1", "P2", "P3", "P4"] + ["right_wall"] * len(arr_y),
+                   wall=["right"] * len(names))
+    attrs = dict(name=Path(path).parent.name or "demo", dx=dx, h=dx, rho0=rho0, c0=10 * math.sqrt(2 * g * y0),
+                 g=g, column_width=x0, column_height=y0, wall_x=L, n_fluid=len(u),
+                 n_wall=len(walls), t_end=t_end, config_toml="# synthetic demo run\n")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    w = RunWriter.create(path, attrs, sensors, walls, len(u))
+    rng = np.random.default_rng(seed)
+    ts = np.linspace(0.0, t_end, n_samples)
+    sens = np.empty((n_samples, len(names)), dtype=np.float32)
+    for i, t in enumerate(ts):
+        depth = float(height(np.float64(L), t)) if shape(t)[0] >= L else 0.0
+        sens[i] = pressure(sensors["position"], np.full(len(names), depth), t)
+        if depth > 0:
+            sens[i] += rng.normal(0, 0.05 * rho0 * g * y0, len(names))
+    w.append_sensors(ts, np.arange(n_samples) * 5, sens)
+    eps = 1e-3
+    for t in np.linspace(0.0, t_end, n_frames):
+        pos, h = fluid(t)
+        vel = (fluid(t + eps)[0] - pos) / eps
+        w.append_frame(t, int(t / t_end * n_samples * 5), pos.astype(np.float32), vel.astype(np.float32),
+                       pressure(pos, h, t).astype(np.float32),
+                       (rho0 * (1 + pressure(pos, h, t) / (rho0 * 25**2 * 7))).astype(np.float32))
+    w.set_attrs(status="finished", steps=n_samples * 5)
+    w.close()
+    return Path(path)
+
+
+# ----------------------------------------------------------------------------- command line
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m taichi_sph.render",
+        description="Offline renders of a taichi_sph run file: PNG frames (and GIF/MP4) of the "
+                    "particles coloured by P, V or rho/rho0 in non-dimensional axes, or the report "
+                    "figures (wall force, wall pressure map, sensor signals).")
+    p.add_argument("run", help="the run file (run.h5)")
+    p.add_argument("--figure", default="frames", help=f"what to draw: {', '.join(FIGURES)} (default frames)")
+    p.add_argument("--field", default="pressure", help=f"colour of the frames: {', '.join(FIELD_NAMES)}")
+    p.add_argument("--out", default=None, help="output folder (default renders/<scene name>/)")
+    p.add_argument("--every", type=int, default=1, help="render every N-th frame")
+    p.add_argument("--at", type=float, nargs="+", metavar="T",
+                   help="render the frames nearest these non-dimensional times instead")
+    p.add_argument("--window", type=float, nargs=4, metavar=("X0", "X1", "Y0", "Y1"),
+                   help="close-up window in non-dimensional X = x/y0, Y = y/y0")
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=(1280, 720),
+                   help="frame size in pixels (default 1280 720)")
+    p.add_argument("--vmin", type=float, help="bottom of the colour range (field units)")
+    p.add_argument("--vmax", type=float, help="top of the colour range (field units)")
+    p.add_argument("--cmap", default="jet", help="matplotlib colour map (default jet)")
+    p.add_argument("--dot-scale", type=float, default=1.0,
+                   help="dot diameter as a fraction of the particle spacing (default 1)")
+    p.add_argument("--gif", action="store_true", help="also write <out>/<field>.gif")
+    p.add_argument("--mp4", action="store_true", help="also write <out>/<field>.mp4 (imageio-ffmpeg)")
+    p.add_argument("--fps", type=float, default=10.0, help="frames per second of GIF/MP4 (default 10)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes for the frames")
+    p.add_argument("--tau", type=float, default=None,
+                   help="time-filter smoothing period in s for the figures (default post.DEFAULT_TAU_T)")
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    prog = "taichi_sph.render"
+    try:
+        if args.figure not in FIGURES:
+            raise RenderError(f"unknown figure {args.figure!r}; choose one of {', '.join(FIGURES)}")
+        check_field(args.field)
+        if args.fps <= 0:
+            raise RenderError(f"--fps must be positive, not {args.fps:g}")
+        if args.window is not None:
+            check_window(args.window)
+        if args.mp4:
+            check_mp4_writer()
+        with RunFile(args.run) as run:
+            name = str(run.attrs.get("name", "run"))
+        out = Path(args.out) if args.out else Path("renders") / name
+        if args.figure != "frames":
+            make = {"force": figure_force, "wallmap": figure_wallmap, "sensors": figure_sensors}
+            path = save_figure(make[args.figure](args.run, tau=args.tau), out / f"{args.figure}.png")
+            print(f"wrote {path}")
+            return 0
+        import time
+
+        from tqdm import tqdm
+
+        tqdm.monitor_interval = 0                   # no monitor thread: workers are forked
+        bar = tqdm(unit="frame", disable=not sys.stderr.isatty())
+        t0 = time.perf_counter()
+
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+
+        paths = render_frames(args.run, out, field=args.field, every=args.every, at=args.at,
+                              window=args.window, size=args.size, vmin=args.vmin, vmax=args.vmax,
+                              cmap=args.cmap, dot_scale=args.dot_scale, workers=args.workers,
+                              progress=progress)
+        bar.close()
+        dt = time.perf_counter() - t0
+        print(f"wrote {len(paths)} frames to {out}/ ({len(paths) / dt:.1f} frames/s)")
+        if args.gif:
+            print(f"wrote {write_gif(paths, out / f'{args.field}.gif', fps=args.fps)}")
+        if args.mp4:
+            print(f"wrote {write_mp4(paths, out / f'{args.field}.mp4', fps=args.fps)}")
+        return 0
+    except (RunFileError, RenderError, KeyError) as exc:   # KeyError: attributes missing
+        print(f"{prog}: error: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
