@@ -67,7 +67,7 @@ import math
 import multiprocessing
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field as dc_field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -277,6 +277,8 @@ def plan_frames(run: RunFile, settings: FrameSettings, frames: list[int]) -> Fra
     Raises RenderError when no fluid particle is inside the window in any of the frames.
     """
     check_field(settings.field)
+    if settings.vmin is not None and settings.vmax is not None and not settings.vmax > settings.vmin:
+        raise RenderError(f"--vmax ({settings.vmax:g}) must be above --vmin ({settings.vmin:g})")
     units = Units.of(run.attrs)
     window = check_window(settings.window if settings.window is not None
                           else default_window(run, units))
@@ -708,7 +710,7 @@ def figure_sensors(run, *, names: list[str] | None = None, tau: float | None = N
         if n in experiment:
             Te, Pe = (np.asarray(a, dtype=float) for a in experiment[n])
             ax.plot(Te, Pe, lw=1.0, color="k", label=experiment_label)
-        ax.set_ylabel(rf"$P$ (1)")
+        ax.set_ylabel(r"$P$ (1)")
         ax.text(0.01, 0.92, n, transform=ax.transAxes, ha="left", va="top", fontsize=9,
                 fontweight="bold")
         ax.grid(True, lw=0.4, alpha=0.5)

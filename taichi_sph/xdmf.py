@@ -88,7 +88,7 @@ def xdmf_text(run: RunFile, h5name: str) -> str:
            '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">\n',
            ' <Domain>\n',
            f'  <Information Name="scene" Value={quoteattr(name)}/>\n',
-           f'  <Grid Name="fluid" GridType="Collection" CollectionType="Temporal">\n']
+           '  <Grid Name="fluid" GridType="Collection" CollectionType="Temporal">\n']
     ind = "      "
     for k in range(n_frames):
         out.append(f'   <Grid Name="frame_{k:05d}" GridType="Uniform">\n')

@@ -176,7 +176,8 @@ def test_cli_errors_exit_2_without_traceback(run_path, tmp_path, capsys):
              ([str(foreign)], "not a taichi_sph run file"),
              ([str(run_path), "--window", "1", "0", "0", "1"], "empty window"),
              ([str(run_path), "--window", "9", "10", "0", "1"], "no fluid particle"),
-             ([str(run_path), "--figure", "movie"], "unknown figure")]
+             ([str(run_path), "--figure", "movie"], "unknown figure"),
+             ([str(run_path), "--vmin", "2", "--vmax", "1"], "must be above")]
     for argv, msg in cases:
         assert render.main(argv + ["--out", str(tmp_path / "o")]) == 2, argv
         err = capsys.readouterr().err

@@ -18,7 +18,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 from PIL import Image
 
 from taichi_sph import render
@@ -41,7 +40,7 @@ def parts(run_path, size, repeat=10):
     values = render.field_values(fr, "pressure", r.units)
     t0 = time.perf_counter()
     for _ in range(repeat):
-        img = r.raster(fr["position"], values)
+        r.raster(fr["position"], values)
     t1 = time.perf_counter()
     for _ in range(repeat):
         a = r.draw(fr)
