@@ -1,0 +1,1150 @@
+"""Parameter studies: expand a study file into cases and run them, locally or on a Dask cluster.
+
+``python -m taichi_sph.sweep STUDY.toml [--out DIR] [--workers N] [--scheduler ADDRESS]
+[--arch ARCH] [--threads N] [--set KEY=VALUE ...] [--overwrite] [--list] [--report [DIR]]``
+
+The study file (TOML)
+---------------------
+::
+
+    name = "jancik2021"                 # the study's name; default output runs/study/<name>/
+    description = "..."                 # free text
+    base = "../lobovsky_03.toml"        # the base scene, relative to the study file
+    case_name = "A{A:.2f}_X{X:.2f}"     # each case's name, a Python format string (below)
+
+    [set]                               # fixed overrides, the same for every case
+    "numerics.dx" = 0.003               # scene keys, quoted or as TOML tables ([set.numerics])
+    "output.frame_interval" = 0.02
+
+    [grid]                              # every combination of these values is one case
+    "column.height" = [0.15, 0.3, 0.6]  # scene keys ...
+    wall_distance = [0.505, 1.01, 2.02] # ... or the named parameters below
+
+    [rules]                             # per-case values computed from the case's geometry
+    T_end = "max(8, X + 6)"
+    "tank.height" = "max(1.2, 6 * y0)"
+
+Keys of ``[set]``, ``[grid]``, ``[rules]`` and of ``--set`` are scene keys (dotted, as in
+``defaults.toml``) or one of the **named parameters**, each of which sets one scene key:
+
+=================  ======================================================  ==================
+name               meaning                                                 sets
+=================  ======================================================  ==================
+``wall_distance``  d, m: from the column's face to the downstream wall     tank.length = x0 + d
+``X``              X = d / y0, the non-dimensional wall distance           tank.length = x0 + X y0
+``A``              A = y0 / x0, the column's aspect ratio                  column.height = A x0
+``T_end``          T_end = t_end sqrt(g / y0), non-dimensional end time    time.t_end
+=================  ======================================================  ==================
+
+(x0 = column.width, y0 = column.height, g = fluid.gravity.) A ``[rules]`` value is a number
+or an arithmetic expression over the case variables ``x0 y0 d X A g dx`` with ``+ - * / **``,
+parentheses and ``min max sqrt abs``; rules may not set the geometry they are computed from
+(column.*, tank.length, A, X, wall_distance).
+
+Precedence: base scene < ``[set]`` < ``[grid]`` < ``--set``. A rule only fills a key that none
+of these gives, so ``--set time.t_end=0.05`` (or ``--set T_end=0.3``) beats the T_end rule. A
+key (after named parameters are mapped to their scene key) given twice within one level, or in
+``[grid]`` and at any other level, is an error: the study would be ambiguous.
+
+``case_name`` may use the case variables above, ``T_end``, and every grid key with dots
+replaced by underscores (``{column_height}``). Default: the grid keys and values joined by
+``_``. Names must be unique plain file names; the scene of each case is named after it.
+
+Output
+------
+``<out>/<case>/scene.toml`` (the resolved scene: ``python -m taichi_sph.simulate
+<out>/<case>/scene.toml --out <out>/<case>`` reruns the case alone), ``<out>/<case>/run.h5``
+and the checkpoint, ``<out>/<case>/log.txt`` (the case's output), ``<out>/study.toml`` (the
+study file as run, with the command-line overrides) and ``<out>/sweep.json`` (every case's
+status, time and error, updated as cases end).
+
+Running
+-------
+Locally (default) the cases run in a ``concurrent.futures.ProcessPoolExecutor`` of
+``--workers`` processes (default 1: one case after another, e.g. on one GPU), each case in a
+fresh process (Taichi keeps global state), with ``--threads`` CPU threads each (default: the
+cores divided by the workers). With ``--scheduler ADDRESS`` each case is a task of a Dask
+distributed cluster (``dask.distributed.Client(ADDRESS)``); the task runs ``python -m
+taichi_sph.simulate`` in a subprocess on the worker, so the output directory must be on a
+file system the workers share, and every worker needs taichi_sph installed. One case per
+worker thread: start workers with ``--nthreads 1`` (or give each case ``--threads`` and
+workers with as many cores).
+
+A case that fails (bad input, unstable run, crash) is reported with its error and the others
+go on. Rerunning the same command skips finished cases (the run file's ``status`` is
+"finished" and it holds the same scene), resumes interrupted ones from their checkpoint, and
+reruns the rest from the start. A finished case whose scene has changed (another ``--set``,
+an edited study) is refused unless ``--overwrite`` (which reruns every case from scratch).
+
+Exit codes: 0 every case finished, 1 some case failed, 2 bad study input, 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import contextlib
+import itertools
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+import tomllib
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .config import ConfigError, Scene, load_defaults, load_scene, loads_scene
+
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+DEFAULT_OUT_ROOT = Path("runs") / "study"
+STUDY_KEYS = {"name", "description", "base", "case_name", "set", "grid", "rules"}
+LOG_NAME = "log.txt"
+SUMMARY_NAME = "sweep.json"
+LOCK_NAME = ".sweep.lock"
+RUN_NAME = "run.h5"
+CHECKPOINT_NAME = "checkpoint.npz"
+
+#: The named parameters: name -> the scene key it sets.
+NAMED = {"wall_distance": "tank.length", "X": "tank.length", "A": "column.height", "T_end": "time.t_end"}
+#: Keys a rule may not set: the case variables are computed from them.
+GEOMETRY_KEYS = {"column.width", "column.height", "tank.length", "A", "X", "wall_distance"}
+#: Variables of a rule expression and of the case name.
+RULE_VARIABLES = ("x0", "y0", "d", "X", "A", "g", "dx")
+RULE_FUNCTIONS = {"min": min, "max": max, "sqrt": math.sqrt, "abs": abs}
+
+
+class StudyError(ConfigError):
+    """Bad study input; the message names the key."""
+
+
+# ============================================================================ the study file
+@dataclass
+class Case:
+    """One case of a study: its name, parameters and resolved scene (or why it has none)."""
+    name: str
+    index: int
+    params: dict                # x0, y0, d, X, A, g, dx, T_end and the grid values
+    grid: dict                  # the grid values of this case (as written in the study)
+    overrides: list[str]        # KEY=VALUE applied to the base scene, in order
+    scene: Scene | None = None
+    error: str = ""             # the case is invalid (e.g. a ConfigError of its scene)
+
+    @property
+    def X(self) -> float:
+        return self.params["X"]
+
+    @property
+    def A(self) -> float:
+        return self.params["A"]
+
+
+@dataclass
+class Study:
+    name: str
+    description: str
+    path: Path
+    base: Path
+    cases: list[Case]
+    grid: dict                  # key -> list of values
+    text: str                   # the study file as written
+    overrides: list[str]        # the command-line --set options
+
+    def case(self, name: str) -> Case:
+        for c in self.cases:
+            if c.name == name:
+                return c
+        raise KeyError(f"no case named {name!r}; cases: {', '.join(c.name for c in self.cases)}")
+
+    def default_out(self) -> Path:
+        return DEFAULT_OUT_ROOT / self.name
+
+
+def _flatten(table: dict, where: str, prefix: str = "") -> dict:
+    """{"numerics": {"dx": 1}, "tank.height": 2} -> {"numerics.dx": 1, "tank.height": 2}."""
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, where, key + "."))
+        else:
+            if key in out:
+                raise StudyError(f"[{where}] gives '{key}' twice")
+            out[key] = v
+    return out
+
+
+def _check_key(key: str, where: str, defaults: dict) -> str:
+    """The scene key a study key sets (named parameters map to theirs); rejects unknown keys."""
+    if key in NAMED:
+        return NAMED[key]
+    node = defaults
+    parts = key.split(".")
+    for i, part in enumerate(parts):
+        if not isinstance(node, dict) or part not in node:
+            import difflib
+            known = list(NAMED) + _scalar_keys(defaults)
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise StudyError(f"[{where}]: unknown key '{key}'{hint}; keys are scene keys "
+                             f"(e.g. numerics.dx) or the named parameters {', '.join(NAMED)}")
+        node = node[part]
+    if isinstance(node, dict):
+        raise StudyError(f"[{where}]: '{key}' is a table; set one of its keys")
+    return key
+
+
+def _scalar_keys(d: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.extend(_scalar_keys(v, f"{prefix}{k}."))
+        else:
+            out.append(f"{prefix}{k}")
+    return out
+
+
+def toml_literal(v) -> str:
+    """A value as a TOML literal (for ``KEY=VALUE`` overrides)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise StudyError(f"non-finite value {v!r}")
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)      # a JSON string is a TOML basic string
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_literal(x) for x in v) + "]"
+    raise StudyError(f"cannot use a {type(v).__name__} ({v!r}) as a scene value")
+
+
+def parse_set(items, where: str = "--set") -> dict:
+    """``["numerics.dx=0.01", ...]`` -> {"numerics.dx": 0.01}; values are TOML (bare words are
+    strings), as for ``simulate --set``."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise StudyError(f"{where} {item!r}: expected KEY=VALUE, e.g. numerics.dx=0.01")
+        key, raw = (s.strip() for s in item.split("=", 1))
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        if key in out:
+            raise StudyError(f"{where}: '{key}' is given twice")
+        out[key] = value
+    return out
+
+
+# ----------------------------------------------------------------------------- rule expressions
+_ALLOWED_NODES = (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.Load, ast.Call,
+                  ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.UAdd)
+
+
+def compile_rule(key: str, expr) -> ast.Expression | float:
+    """Check a rule (a number or an expression string); return a number or the parsed tree."""
+    if isinstance(expr, bool) or not isinstance(expr, (int, float, str)):
+        raise StudyError(f"[rules] '{key}' must be a number or an expression string, got {expr!r}")
+    if not isinstance(expr, str):
+        return float(expr)
+    try:
+        tree = ast.parse(expr, mode="eval")
+    except SyntaxError as exc:
+        raise StudyError(f"[rules] '{key}' = {expr!r}: not an expression ({exc.msg})") from None
+    for node in ast.walk(tree):
+        if not isinstance(node, _ALLOWED_NODES):
+            raise StudyError(f"[rules] '{key}' = {expr!r}: {type(node).__name__} is not allowed; use "
+                             f"numbers, {' '.join(RULE_VARIABLES)}, + - * / ** and "
+                             f"{', '.join(RULE_FUNCTIONS)}")
+        if isinstance(node, ast.Constant) and (isinstance(node.value, bool)
+                                               or not isinstance(node.value, (int, float))):
+            raise StudyError(f"[rules] '{key}' = {expr!r}: only numbers are allowed as constants")
+        if isinstance(node, ast.Call):
+            if not isinstance(node.func, ast.Name) or node.func.id not in RULE_FUNCTIONS or node.keywords:
+                raise StudyError(f"[rules] '{key}' = {expr!r}: the functions are "
+                                 f"{', '.join(RULE_FUNCTIONS)}")
+        elif isinstance(node, ast.Name) and node.id not in RULE_VARIABLES and node.id not in RULE_FUNCTIONS:
+            raise StudyError(f"[rules] '{key}' = {expr!r}: unknown name '{node.id}'; the variables "
+                             f"are {' '.join(RULE_VARIABLES)}")
+    return tree
+
+
+def eval_rule(rule, variables: dict) -> float:
+    if not isinstance(rule, ast.Expression):
+        return float(rule)
+
+    def ev(node):
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            return float(variables[node.id])
+        if isinstance(node, ast.UnaryOp):
+            v = ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp):
+            a, b = ev(node.left), ev(node.right)
+            op = node.op
+            if isinstance(op, ast.Add):
+                return a + b
+            if isinstance(op, ast.Sub):
+                return a - b
+            if isinstance(op, ast.Mult):
+                return a * b
+            if isinstance(op, ast.Div):
+                return a / b
+            return a ** b
+        if isinstance(node, ast.Call):
+            return float(RULE_FUNCTIONS[node.func.id](*(ev(a) for a in node.args)))
+        raise AssertionError(node)
+
+    try:
+        value = ev(rule)
+    except (ZeroDivisionError, OverflowError, ValueError, TypeError) as exc:
+        raise StudyError(f"[rules]: cannot evaluate {ast.unparse(rule)!r}: {exc}") from None
+    if not math.isfinite(value):
+        raise StudyError(f"[rules]: {ast.unparse(rule)!r} is not finite for this case")
+    return value
+
+
+# ----------------------------------------------------------------------------- expansion
+def load_study(path, overrides=()) -> Study:
+    """Read a study file and expand its grid into cases (see the module docstring).
+
+    ``overrides`` are the command-line ``KEY=VALUE`` options. A study-level problem raises
+    StudyError; a case whose scene is invalid gets ``Case.error`` (the others stay valid).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StudyError(f"{path}: no such study file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{path}: cannot read the study file ({exc})") from None
+    return loads_study(text, path, overrides)
+
+
+def loads_study(text: str, path, overrides=()) -> Study:
+    path = Path(path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{path}: not valid TOML ({exc})") from None
+    unknown = set(raw) - STUDY_KEYS
+    if unknown:
+        raise StudyError(f"{path}: unknown key '{sorted(unknown)[0]}'; a study file has "
+                         f"{', '.join(sorted(STUDY_KEYS))}")
+    name = raw.get("name", path.stem)
+    if not isinstance(name, str) or not _plain_name(name):
+        raise StudyError(f"'name' must be a plain file name, got {name!r}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise StudyError("'description' must be a string")
+    if "base" not in raw or not isinstance(raw["base"], str):
+        raise StudyError(f"{path}: 'base' (the base scene file, relative to the study file) is required")
+    base = (path.parent / raw["base"]).resolve()
+    if not base.is_file():
+        raise StudyError(f"'base' = {raw['base']!r}: no such scene file ({base})")
+    template = raw.get("case_name")
+    if template is not None and not isinstance(template, str):
+        raise StudyError("'case_name' must be a format string, e.g. \"A{A:.2f}_X{X:.2f}\"")
+    for table in ("set", "grid", "rules"):
+        if table in raw and not isinstance(raw[table], dict):
+            raise StudyError(f"'{table}' must be a table ([{table}])")
+
+    defaults = load_defaults()
+    fixed = _flatten(raw.get("set", {}), "set")
+    grid = _flatten(raw.get("grid", {}), "grid")
+    rules_raw = _flatten(raw.get("rules", {}), "rules")
+    cli = parse_set(overrides)
+
+    targets = {}                # scene key -> (level, study key); for the conflict checks
+    for level, table in (("set", fixed), ("grid", grid), ("--set", cli)):
+        seen = {}
+        for key in table:
+            target = _check_key(key, level, defaults)
+            if target in seen:
+                raise StudyError(f"[{level}]: '{key}' and '{seen[target]}' both set '{target}'")
+            seen[target] = key
+            prev = targets.get(target)
+            if prev is not None and "grid" in (prev[0], level):
+                raise StudyError(f"'{target}' is set by '{prev[1]}' in [{prev[0]}] and by '{key}' in "
+                                 f"[{level}]; a grid parameter cannot be overridden — edit the study")
+            targets[target] = (level, key)
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise StudyError(f"[grid] '{key}' must be a non-empty list of values, got {values!r}")
+        if len(set(map(repr, values))) != len(values):
+            raise StudyError(f"[grid] '{key}' lists a value twice: {values!r}")
+    rules = {}
+    for key, expr in rules_raw.items():
+        target = _check_key(key, "rules", defaults)
+        if key in GEOMETRY_KEYS or target in GEOMETRY_KEYS:
+            raise StudyError(f"[rules] '{key}': a rule cannot set the geometry "
+                             f"({', '.join(sorted(GEOMETRY_KEYS))}) its variables come from")
+        if target in (t for t, _ in rules.values()):
+            raise StudyError(f"[rules]: two rules set '{target}'")
+        rules[key] = (target, compile_rule(key, expr))
+
+    # precedence: [set] < [grid] < --set; within the merged dict later levels replace
+    base_raw = _read_toml(base)
+    keys = list(grid)
+    cases: list[Case] = []
+    for index, combo in enumerate(itertools.product(*(grid[k] for k in keys))):
+        values = dict(zip(keys, combo))
+        merged: dict = {}
+        for table in (fixed, values, cli):
+            for key, value in table.items():
+                target = NAMED.get(key, key)
+                merged = {k: v for k, v in merged.items() if NAMED.get(k, k) != target}
+                merged[key] = value
+        cases.append(_resolve_case(index, values, merged, rules, base, base_raw, defaults, template,
+                                   name, description))
+    _check_names(cases)
+    return Study(name=name, description=description, path=path, base=base, cases=cases, grid=grid,
+                 text=text, overrides=list(overrides))
+
+
+def _plain_name(name: str) -> bool:
+    return bool(name) and len(name) <= 100 and name.isprintable() and name not in (".", "..") \
+        and not any(c in name for c in '/\\\0')
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise StudyError(f"the base scene {path}: {exc}") from None
+
+
+def _lookup(key: str, merged: dict, base_raw: dict, defaults: dict):
+    """A scene value after the overrides: the overrides, else the base file, else the defaults."""
+    if key in merged:
+        return merged[key]
+    for table in (base_raw, defaults):
+        node = table
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                break
+            node = node[part]
+        else:
+            return node
+    raise StudyError(f"no value for '{key}'")
+
+
+def _number(key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise StudyError(f"'{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _resolve_case(index, values, merged, rules, base, base_raw, defaults, template, study_name,
+                  study_description) -> Case:
+    scene_values = {k: v for k, v in merged.items() if k not in NAMED}
+    named = {k: v for k, v in merged.items() if k in NAMED}
+    error = ""
+    params: dict = {}
+    try:
+        x0 = _number("column.width", _lookup("column.width", scene_values, base_raw, defaults))
+        if "A" in named:
+            y0 = _number("A", named["A"]) * x0
+            scene_values["column.height"] = y0
+        y0 = _number("column.height", _lookup("column.height", scene_values, base_raw, defaults))
+        if "wall_distance" in named:
+            scene_values["tank.length"] = x0 + _number("wall_distance", named["wall_distance"])
+        elif "X" in named:
+            scene_values["tank.length"] = x0 + _number("X", named["X"]) * y0
+        length = _number("tank.length", _lookup("tank.length", scene_values, base_raw, defaults))
+        g = _number("fluid.gravity", _lookup("fluid.gravity", scene_values, base_raw, defaults))
+        dx = _number("numerics.dx", _lookup("numerics.dx", scene_values, base_raw, defaults))
+        if x0 <= 0 or y0 <= 0 or g <= 0:
+            raise StudyError(f"column.width, column.height and fluid.gravity must be > 0 "
+                             f"(got {x0}, {y0}, {g})")
+        d = length - x0
+        params = {"x0": x0, "y0": y0, "d": d, "X": d / y0, "A": y0 / x0, "g": g, "dx": dx}
+        for key, (target, rule) in rules.items():
+            if target in scene_values or key in named:
+                continue          # given explicitly: the rule does not apply
+            value = eval_rule(rule, params)
+            if key == "T_end":
+                named["T_end"] = value
+            else:
+                scene_values[target] = value
+        t_scale = math.sqrt(y0 / g)
+        if "T_end" in named:
+            scene_values["time.t_end"] = _number("T_end", named["T_end"]) * t_scale
+        t_end = _number("time.t_end", _lookup("time.t_end", scene_values, base_raw, defaults))
+        params["T_end"] = t_end / t_scale
+    except StudyError as exc:
+        error = str(exc)
+    for k, v in values.items():
+        params.setdefault(k.replace(".", "_"), v)
+    name = _case_name(template, params, values, index) if not error else f"case{index:03d}"
+    overrides = [f"{k}={toml_literal(v)}" for k, v in scene_values.items()]
+    case = Case(name=name, index=index, params=params, grid=values, overrides=overrides, error=error)
+    if error:
+        return case
+    desc = (f"{study_name} case {name}: " + ", ".join(f"{k} = {v}" for k, v in values.items())
+            + f" (X = {params['X']:.3f}, A = {params['A']:.3f})")
+    if study_description:
+        desc = f"{desc}; {study_description}"
+    case.overrides = overrides + [f"name={toml_literal(name)}", f"description={toml_literal(desc)}"]
+    try:
+        with _no_warnings():
+            case.scene = load_scene(base, case.overrides)
+    except ConfigError as exc:
+        case.error = str(exc)
+    return case
+
+
+@contextlib.contextmanager
+def _no_warnings():
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
+
+
+def _case_name(template, params, values, index) -> str:
+    if template is None:
+        parts = [f"{k.split('.')[-1]}{_short(v)}" for k, v in values.items()]
+        name = "_".join(parts) or "case"
+    else:
+        try:
+            name = template.format(**params, i=index)
+        except (KeyError, IndexError, ValueError) as exc:
+            raise StudyError(f"'case_name' = {template!r}: {exc!r}; the fields are "
+                             f"{', '.join(sorted(params))} and i (the case's index)") from None
+    if not _plain_name(name):
+        raise StudyError(f"'case_name' gives {name!r}, not a plain file name")
+    return name
+
+
+def _short(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _check_names(cases: list[Case]) -> None:
+    seen = {}
+    for c in cases:
+        if c.name in seen:
+            raise StudyError(f"cases {seen[c.name]} and {c.index} are both named {c.name!r}; make "
+                             "'case_name' tell them apart (e.g. more decimals)")
+        seen[c.name] = c.index
+
+
+# ============================================================================ planning
+@dataclass
+class Plan:
+    case: str
+    action: str          # "skip", "new", "resume", "restart", "invalid", "stale"
+    reason: str = ""
+
+
+def plan_case(case: Case, case_dir: Path, overwrite: bool = False) -> Plan:
+    """What to do with a case, from what its directory holds."""
+    if case.error:
+        return Plan(case.name, "invalid", case.error)
+    run = case_dir / RUN_NAME
+    if overwrite:
+        return Plan(case.name, "restart" if run.exists() else "new", "--overwrite")
+    if not run.exists():
+        return Plan(case.name, "new")
+    from .runfile import RunFile, RunFileError
+    try:
+        with RunFile(run) as rf:
+            attrs = rf.attrs
+    except (RunFileError, OSError) as exc:
+        return Plan(case.name, "restart", f"unreadable run file ({exc})")
+    same = str(attrs.get("config_toml", "")) == case.scene.to_toml()
+    status = str(attrs.get("status", ""))
+    if status == "finished":
+        if same:
+            return Plan(case.name, "skip", "finished")
+        return Plan(case.name, "stale", f"{run} finished with a different scene; use another --out "
+                                        "or --overwrite to rerun the study")
+    if not same:
+        return Plan(case.name, "restart", f"the unfinished run ({status}) has a different scene")
+    if status == "unstable":
+        return Plan(case.name, "restart", "the previous run went unstable")
+    ck = case_dir / CHECKPOINT_NAME
+    if ck.exists() and _checkpoint_matches(ck, case.scene):
+        return Plan(case.name, "resume", f"{status} run with a checkpoint")
+    return Plan(case.name, "restart", f"{status} run without a usable checkpoint")
+
+
+def _checkpoint_matches(path: Path, scene: Scene) -> bool:
+    import numpy as np
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return str(z["config_toml"]) == scene.to_toml()
+    except Exception:  # noqa: BLE001 - a damaged checkpoint is simply not usable
+        return False
+
+
+# ============================================================================ running one case
+@dataclass
+class CaseSpec:
+    """Everything a worker needs to run one case (picklable, no open files)."""
+    name: str
+    scene_toml: str
+    out_dir: str
+    arch: str = "cpu"
+    threads: int | None = None
+    resume: bool = False
+    subprocess: bool = False       # run `python -m taichi_sph.simulate` in a child process
+
+
+@dataclass
+class CaseResult:
+    name: str
+    status: str                    # finished, unstable, interrupted, failed
+    error: str = ""
+    n_fluid: int = 0
+    n_wall: int = 0
+    steps: int = 0
+    t_end: float = 0.0
+    wall_time_s: float = 0.0       # the solver's time (summed over resumes)
+    elapsed_s: float = 0.0         # this attempt, start-up included
+    resumed: bool = False
+    host: str = ""
+    arch: str = ""
+
+
+def run_case(spec: CaseSpec) -> CaseResult:
+    """Run one case; never raises for a failure of the case itself (it is in the result)."""
+    t0 = time.perf_counter()
+    out = Path(spec.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scene_path = out / "scene.toml"
+    if not scene_path.exists() or scene_path.read_text() != spec.scene_toml:
+        scene_path.write_text(spec.scene_toml)
+    try:
+        if spec.subprocess:
+            res = _run_subprocess(spec, scene_path, out)
+        else:
+            res = _run_in_process(spec, out)
+    except Exception as exc:  # noqa: BLE001 - any failure of a case is reported, never raised
+        res = CaseResult(spec.name, "failed", f"{type(exc).__name__}: {exc}")
+        _append_log(out, traceback.format_exc())
+    res.elapsed_s = time.perf_counter() - t0
+    res.host = socket.gethostname()
+    res.resumed = spec.resume
+    return res
+
+
+def _append_log(out: Path, text: str) -> None:
+    with contextlib.suppress(OSError), open(out / LOG_NAME, "a") as fh:
+        fh.write(text)
+
+
+def _run_in_process(spec: CaseSpec, out: Path) -> CaseResult:
+    """In this (fresh, dedicated) process; stdout and stderr go to the case's log file."""
+    from . import simulate
+    log = open(out / LOG_NAME, "a", buffering=1)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    os.dup2(log.fileno(), 1)
+    os.dup2(log.fileno(), 2)
+    try:
+        print(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {spec.name}: "
+              f"{'resume' if spec.resume else 'run'} on {socket.gethostname()}", flush=True)
+        scene = loads_scene(spec.scene_toml, source=str(out / "scene.toml"))
+        try:
+            s = simulate.run(scene, out, arch=spec.arch, threads=spec.threads, overwrite=not spec.resume,
+                             resume=spec.resume, progress=False)
+        except simulate.UnstableRun as exc:
+            print(f"unstable: {exc}", flush=True)
+            return _result_from_run(spec.name, out, "unstable", str(exc))
+        except ConfigError as exc:
+            print(f"error: {exc}", flush=True)
+            return CaseResult(spec.name, "failed", f"ConfigError: {exc}")
+        print(s.text(), flush=True)
+        return CaseResult(spec.name, s.status, s.message if s.status != "finished" else "",
+                          n_fluid=s.n_fluid, n_wall=s.n_wall, steps=s.steps, t_end=s.t_end,
+                          wall_time_s=s.wall_time_s, arch=s.arch)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        os.close(saved[0])
+        os.close(saved[1])
+        log.close()
+
+
+def _run_subprocess(spec: CaseSpec, scene_path: Path, out: Path) -> CaseResult:
+    from . import simulate
+    cmd = [sys.executable, "-m", "taichi_sph.simulate", str(scene_path), "--out", str(out),
+           "--arch", spec.arch, "--no-progress", "--resume" if spec.resume else "--overwrite"]
+    if spec.threads:
+        cmd += ["--threads", str(spec.threads)]
+    with open(out / LOG_NAME, "a") as log:
+        log.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {spec.name} on {socket.gethostname()}: "
+                  f"{' '.join(cmd)}\n")
+        log.flush()
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            env=env).returncode
+    if rc == simulate.EXIT_OK:
+        return _result_from_run(spec.name, out, "finished", "")
+    tail = _error_lines(out / LOG_NAME)
+    if rc == simulate.EXIT_UNSTABLE:
+        return _result_from_run(spec.name, out, "unstable", tail)
+    if rc == simulate.EXIT_INTERRUPTED:
+        return _result_from_run(spec.name, out, "interrupted", tail)
+    why = f"exit code {rc}" if rc >= 0 else f"killed by signal {-rc}"
+    return CaseResult(spec.name, "failed", f"simulate: {why}" + (f": {tail}" if tail else ""))
+
+
+def _error_lines(log: Path, n: int = 3) -> str:
+    try:
+        lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    errs = [ln for ln in lines if ln.startswith("error:") or "Error" in ln]
+    return " | ".join((errs or lines)[-n:])
+
+
+def _result_from_run(name: str, out: Path, status: str, error: str) -> CaseResult:
+    from .runfile import RunFile
+    res = CaseResult(name, status, error)
+    with contextlib.suppress(Exception), RunFile(out / RUN_NAME) as rf:
+        a = rf.attrs
+        res.n_fluid, res.n_wall = int(a.get("n_fluid", 0)), int(a.get("n_wall", 0))
+        res.steps = int(a.get("steps", 0))
+        res.t_end = float(a.get("steps", 0)) * float(a.get("dt", 0.0))
+        res.wall_time_s = float(a.get("wall_time_s", 0.0))
+        res.arch = str(a.get("arch", ""))
+        if status == "finished" and a.get("status") != "finished":
+            res.status, res.error = "failed", f"the run file says {a.get('status')!r}"
+    return res
+
+
+# ============================================================================ the sweep
+@dataclass
+class SweepReport:
+    study: str
+    out: Path
+    results: dict = field(default_factory=dict)      # case -> CaseResult
+    plans: dict = field(default_factory=dict)        # case -> Plan
+    started: float = field(default_factory=time.time)
+    elapsed_s: float = 0.0
+    interrupted: bool = False
+
+    @property
+    def failed(self) -> list[str]:
+        return [n for n, r in self.results.items() if r.status != "finished"]
+
+    def write(self) -> None:
+        data = {"study": self.study, "started": time.strftime("%Y-%m-%dT%H:%M:%S",
+                                                              time.localtime(self.started)),
+                "elapsed_s": round(self.elapsed_s, 1), "interrupted": self.interrupted,
+                "cases": {n: {**asdict(r), "plan": asdict(self.plans[n]) if n in self.plans else None}
+                          for n, r in self.results.items()}}
+        path = self.out / SUMMARY_NAME
+        tmp = path.with_suffix(".json.part")
+        tmp.write_text(json.dumps(data, indent=1))
+        os.replace(tmp, path)
+
+
+class Progress:
+    """One line per event: cases done, running, failed, waiting."""
+
+    def __init__(self, total: int, out: Path, stream=None, interval: float = 60.0):
+        self.total, self.out = total, out
+        self.done = self.failed = self.running = 0
+        self.stream = stream or sys.stdout
+        self.t0 = time.perf_counter()
+        self.interval = interval
+        self.last = time.perf_counter()
+
+    def line(self, msg: str) -> None:
+        waiting = self.total - self.done - self.failed - self.running
+        el = time.perf_counter() - self.t0
+        print(f"[{_hms(el)}  {self.done}/{self.total} done, {self.running} running, {self.failed} failed, "
+              f"{waiting} waiting] {msg}", file=self.stream, flush=True)
+        self.last = time.perf_counter()
+
+    def heartbeat(self, running: list[str]) -> None:
+        if time.perf_counter() - self.last < self.interval or not running:
+            return
+        parts = []
+        for name in running:
+            f = _fraction_done(self.out / name)
+            parts.append(f"{name} {f:.0%}" if f is not None else name)
+        self.line("running: " + ", ".join(parts))
+
+
+def _hms(s: float) -> str:
+    s = int(s)
+    return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _fraction_done(case_dir: Path) -> float | None:
+    """How far a running case is: last sensor sample time / t_end (read through SWMR)."""
+    from .runfile import RunFile
+    try:
+        with RunFile(case_dir / RUN_NAME) as rf:
+            t_end = float(rf.attrs.get("t_end", 0.0))
+            # RunFile has no cheap "last sample" accessor (sensors() reads every pressure), so
+            # the time series is read directly; while the run is written a SWMR reader can see
+            # the tail of the series as zeros before its data, hence the max, not the last.
+            times = rf._f["sensors/time"][()]
+            t = float(times.max()) if times.size else 0.0
+        return min(1.0, t / t_end) if t_end > 0 else None
+    except Exception:  # noqa: BLE001 - progress is best effort
+        return None
+
+
+@contextlib.contextmanager
+def sweep_lock(out: Path):
+    """One sweep per output directory at a time (on this host)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    me = f"{socket.gethostname()} {os.getpid()}"
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            host, _, pid = path.read_text().partition(" ")
+            alive = host == socket.gethostname() and pid.strip().isdigit() and _pid_alive(int(pid))
+            if alive:
+                raise StudyError(f"another sweep (pid {pid.strip()}) is running into {out}") from None
+            path.unlink(missing_ok=True)   # stale: its sweep is gone
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(me)
+        break
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep(study: Study, out: Path | None = None, *, workers: int = 1, scheduler: str | None = None,
+          arch: str = "cpu", threads: int | None = None, overwrite: bool = False,
+          stream=None, heartbeat_s: float = 60.0) -> SweepReport:
+    """Run every case of a study that is not finished yet; return the report (see module doc)."""
+    out = Path(out) if out is not None else study.default_out()
+    stream = stream or sys.stdout
+    if workers < 1:
+        raise StudyError(f"--workers must be >= 1, got {workers}")
+    if threads is not None and threads < 1:
+        raise StudyError(f"--threads must be >= 1, got {threads}")
+    with sweep_lock(out):
+        report = SweepReport(study=study.name, out=out)
+        (out / "study.toml").write_text(
+            f"# {study.path} as run" + (" with --set " + " --set ".join(study.overrides)
+                                       if study.overrides else "") + "\n" + study.text)
+        todo: list[CaseSpec] = []
+        for case in study.cases:
+            plan = plan_case(case, out / case.name, overwrite)
+            report.plans[case.name] = plan
+            if plan.action == "invalid":
+                report.results[case.name] = CaseResult(case.name, "failed", f"invalid case: {plan.reason}")
+                continue
+            if plan.action == "stale":
+                report.results[case.name] = CaseResult(case.name, "failed", plan.reason)
+                continue
+            (out / case.name).mkdir(parents=True, exist_ok=True)
+            (out / case.name / "scene.toml").write_text(case.scene.to_toml())
+            if plan.action == "skip":
+                report.results[case.name] = _result_from_run(case.name, out / case.name, "finished", "")
+                continue
+            todo.append(CaseSpec(name=case.name, scene_toml=case.scene.to_toml(),
+                                 out_dir=str((out / case.name).resolve()), arch=arch,
+                                 resume=plan.action == "resume", subprocess=scheduler is not None))
+        n_threads = threads if threads is not None else (
+            max(1, (os.cpu_count() or 1) // workers) if scheduler is None else None)
+        for spec in todo:
+            spec.threads = n_threads
+        counts = {a: sum(p.action == a for p in report.plans.values())
+                  for a in ("skip", "new", "resume", "restart", "invalid", "stale")}
+        where = f"Dask scheduler {scheduler}" if scheduler else \
+            f"{workers} local worker{'s' * (workers > 1)}"
+        print(f"sweep {study.name}: {len(study.cases)} cases into {out}: {counts['skip']} finished "
+              f"(skipped), {counts['resume']} to resume, {counts['new'] + counts['restart']} to run, "
+              f"{counts['invalid'] + counts['stale']} not runnable; {where}, arch {arch}"
+              + (f", {n_threads} thread(s) per case" if n_threads else ""), file=stream, flush=True)
+        for name, plan in report.plans.items():
+            if plan.action in ("invalid", "stale"):
+                print(f"  {name}: FAILED: {report.results[name].error}", file=stream, flush=True)
+            elif plan.action in ("resume", "restart") and plan.reason:
+                print(f"  {name}: {plan.action} ({plan.reason})", file=stream, flush=True)
+        prog = Progress(len(study.cases), out, stream, heartbeat_s)
+        prog.done = sum(r.status == "finished" for r in report.results.values())
+        prog.failed = len(report.results) - prog.done
+        report.write()
+        try:
+            if todo:
+                if scheduler:
+                    _run_dask(todo, scheduler, report, prog)
+                else:
+                    _run_local(todo, workers, report, prog)
+        except KeyboardInterrupt:
+            report.interrupted = True
+            print("interrupted: running cases were asked to checkpoint; rerun the same command to "
+                  "resume them", file=stream, flush=True)
+        report.elapsed_s = time.time() - report.started
+        for spec in todo:
+            report.results.setdefault(spec.name, CaseResult(spec.name, "interrupted", "not run"))
+        report.write()
+        print(summary_table(study, report), file=stream, flush=True)
+        return report
+
+
+def _record(report: SweepReport, prog: Progress, res: CaseResult) -> None:
+    report.results[res.name] = res
+    prog.running = max(0, prog.running - 1)
+    if res.status == "finished":
+        prog.done += 1
+        msg = (f"{res.name} finished: {res.steps} steps, {_hms(res.wall_time_s)} solver time"
+               + (" (resumed)" if res.resumed else ""))
+    else:
+        prog.failed += 1
+        msg = f"{res.name} {res.status.upper()}: {res.error}"
+    prog.line(msg)
+    report.write()
+
+
+def _run_local(todo: list[CaseSpec], workers: int, report: SweepReport, prog: Progress) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    queue = list(todo)
+    attempts = {s.name: 0 for s in todo}
+    while queue:
+        n_workers = min(workers, len(queue))
+        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=mp.get_context("spawn"),
+                                   max_tasks_per_child=1)
+        futures = {}
+        broken = []
+        try:
+            for spec in queue:
+                attempts[spec.name] += 1
+                futures[pool.submit(run_case, spec)] = spec
+            queue = []
+            pending = set(futures)
+            started: set = set()
+            while pending:
+                done, pending = wait(pending, timeout=5.0, return_when=FIRST_COMPLETED)
+                # The pool marks one call more than it has workers as running (its call queue);
+                # the cases really running are the first ones, in submission order.
+                flagged = [f for f in futures if f in pending and f.running()]
+                now_running = set(flagged[:n_workers])
+                for f in now_running - started:
+                    prog.running += 1
+                    prog.line(f"{futures[f].name} started" + (" (resume)" if futures[f].resume else ""))
+                started |= now_running
+                for f in done:
+                    spec = futures[f]
+                    if f not in started:
+                        prog.running += 1
+                    try:
+                        res = f.result()
+                    except BrokenProcessPool:
+                        broken.append(spec)
+                        prog.running = max(0, prog.running - 1)
+                        continue
+                    except Exception as exc:  # noqa: BLE001
+                        res = CaseResult(spec.name, "failed", f"{type(exc).__name__}: {exc}")
+                    _record(report, prog, res)
+                prog.heartbeat([futures[f].name for f in pending if f in started])
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            for f, spec in futures.items():
+                if f.done() and not f.cancelled() and f.exception() is None and spec.name not in report.results:
+                    report.results[spec.name] = f.result()
+            raise
+        pool.shutdown(wait=True)
+        for spec in broken:       # a worker process died: every case of that pool is suspect
+            if attempts[spec.name] < 2:
+                prog.line(f"{spec.name}: its worker process died; trying once more")
+                queue.append(_respec(spec))
+            else:
+                _record(report, prog, CaseResult(spec.name, "failed", "the worker process died twice "
+                                                                      "(a crash of the solver?)"))
+
+
+def _respec(spec: CaseSpec) -> CaseSpec:
+    """The spec for a retry: resume if the dead attempt left a usable checkpoint."""
+    out = Path(spec.out_dir)
+    scene = loads_scene(spec.scene_toml)
+    resume = (out / CHECKPOINT_NAME).exists() and _checkpoint_matches(out / CHECKPOINT_NAME, scene) \
+        and (out / RUN_NAME).exists()
+    return CaseSpec(**{**asdict(spec), "resume": resume})
+
+
+def _run_dask(todo: list[CaseSpec], address: str, report: SweepReport, prog: Progress) -> None:
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise StudyError("--scheduler needs dask.distributed: pip install 'taichi_sph[cluster]'") from None
+    try:
+        client = Client(address, timeout="30s")
+    except (OSError, TimeoutError) as exc:
+        raise StudyError(f"--scheduler {address}: cannot connect ({exc})") from None
+    try:
+        token = f"{os.getpid()}-{int(time.time())}"
+        futures = {}
+        for spec in todo:
+            key = f"taichi_sph-{report.study}-{spec.name}-{token}"
+            futures[client.submit(run_case, spec, key=key, pure=False, retries=0)] = spec
+        by_key = {f.key: spec for f, spec in futures.items()}
+        seen_running: set = set()
+        ac = as_completed(futures, with_results=False)
+        pending = set(futures)
+        while pending:
+            batch = ac.next_batch(block=False) if ac.has_ready() else []
+            if not batch:
+                _dask_running(client, by_key, seen_running, prog)
+                prog.heartbeat(sorted(by_key[k].name for k in seen_running
+                                      if any(f.key == k for f in pending)))
+                time.sleep(1.0)
+                continue
+            for f in batch:
+                pending.discard(f)
+                spec = futures[f]
+                if f.key not in seen_running:
+                    prog.running += 1
+                    seen_running.add(f.key)
+                try:
+                    res = f.result()
+                except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker
+                    res = CaseResult(spec.name, "failed", f"{type(exc).__name__}: {exc}")
+                _record(report, prog, res)
+    except KeyboardInterrupt:
+        client.cancel(list(futures))
+        raise
+    finally:
+        client.close()
+
+
+def _dask_running(client, by_key: dict, seen: set, prog: Progress) -> None:
+    """Count the tasks that a worker has started (the scheduler's processing sets)."""
+    try:
+        processing = client.processing()
+    except Exception:  # noqa: BLE001 - progress is best effort
+        return
+    for keys in processing.values():
+        for k in keys:
+            if k in by_key and k not in seen:
+                seen.add(k)
+                prog.running += 1
+                prog.line(f"{by_key[k].name} started" + (" (resume)" if by_key[k].resume else ""))
+
+
+def summary_table(study: Study, report: SweepReport) -> str:
+    """The table printed at the end of a sweep."""
+    rows = [("case", "X", "A", "particles", "steps", "solver time", "status")]
+    for case in study.cases:
+        r = report.results.get(case.name)
+        if r is None:
+            continue
+        X = f"{case.params['X']:.2f}" if "X" in case.params else "-"
+        A = f"{case.params['A']:.2f}" if "A" in case.params else "-"
+        status = r.status + (" (skipped)" if report.plans.get(case.name, Plan("", "")).action == "skip"
+                             else " (resumed)" if r.resumed else "")
+        if r.status != "finished" and r.error:
+            status += f": {r.error}"
+        rows.append((case.name, X, A, f"{r.n_fluid + r.n_wall}" if r.n_fluid else "-",
+                     str(r.steps) if r.steps else "-", _hms(r.wall_time_s) if r.wall_time_s else "-",
+                     status))
+    widths = [max(len(row[i]) for row in rows) for i in range(6)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(row[:6], widths)) + "  " + row[6] for row in rows]
+    n_ok = sum(r.status == "finished" for r in report.results.values())
+    lines.append(f"{n_ok}/{len(study.cases)} finished, {len(report.failed)} not; sweep time "
+                 f"{_hms(report.elapsed_s)}; results in {report.out}")
+    return "\n".join(lines)
+
+
+# ============================================================================ CLI
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m taichi_sph.sweep",
+                                description="Run the cases of a parameter study (a study TOML file).")
+    p.add_argument("study", type=Path, help="study file, e.g. configs/study/jancik2021.toml")
+    p.add_argument("--out", type=Path, help="output directory (default runs/study/<study name>/)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local worker processes, one case each (default 1: one after another)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the cases as tasks of this Dask distributed scheduler (e.g. tcp://host:8786)")
+    from . import backend
+    p.add_argument("--arch", default=backend.default_arch(), choices=backend.ARCHES, help="Taichi backend")
+    p.add_argument("--threads", type=int,
+                   help="CPU threads per case (default: cores / workers locally, the simulate default "
+                        "on Dask workers)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key or named parameter in every case, e.g. --set numerics.dx=0.01")
+    p.add_argument("--overwrite", action="store_true", help="rerun every case from scratch")
+    p.add_argument("--list", action="store_true", help="print the cases and what would be done, run nothing")
+    p.add_argument("--report", nargs="?", const=Path("renders/study"), type=Path, metavar="DIR",
+                   help="afterwards, write the study report (taichi_sph.study) into DIR "
+                        "(default renders/study)")
+    return p
+
+
+def list_cases(study: Study, out: Path, overwrite: bool = False) -> str:
+    rows = []
+    for c in study.cases:
+        plan = plan_case(c, out / c.name, overwrite) if not c.error else Plan(c.name, "invalid", c.error)
+        if c.scene is not None:
+            s = c.scene
+            d = s.derived()
+            n = int(round(s.column.width / s.numerics.dx)) * int(round(s.column.height / s.numerics.dx))
+            rows.append(f"{c.name:16s} X = {c.X:6.2f}  A = {c.A:4.2f}  y0 = {s.column.height:.3g} m  "
+                        f"d = {c.params['d']:.4g} m  T_end = {c.params['T_end']:.2f} (t_end = "
+                        f"{s.time.t_end:.4g} s)  tank {s.tank.length:.4g} x {s.tank.height:.3g} m  "
+                        f"~{n} fluid particles  {d.n_steps} steps  -> {plan.action}"
+                        + (f" ({plan.reason})" if plan.reason and plan.action != "skip" else ""))
+        else:
+            rows.append(f"{c.name:16s} INVALID: {c.error}")
+    return "\n".join(rows)
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        study = load_study(args.study, args.overrides)
+        out = args.out or study.default_out()
+        if args.list:
+            print(list_cases(study, out, args.overwrite))
+            return EXIT_OK
+        report = sweep(study, out, workers=args.workers, scheduler=args.scheduler, arch=args.arch,
+                       threads=args.threads, overwrite=args.overwrite)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    if args.report is not None and not report.interrupted:
+        from . import study as study_mod
+        try:
+            path = study_mod.write_report(out, args.report)
+            print(f"report: {path}")
+        except Exception as exc:  # noqa: BLE001 - the runs are done; say why the report is not
+            print(f"error: the report could not be written: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return EXIT_FAILED
+    if report.interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if report.failed else EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

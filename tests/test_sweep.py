@@ -1,0 +1,225 @@
+"""Tests for taichi_sph.sweep: study expansion, planning, and coarse sweeps (local and Dask)."""
+import io
+import json
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from taichi_sph import sweep
+from taichi_sph.config import loads_scene
+from taichi_sph.sweep import StudyError, load_study, loads_study
+
+REPO = Path(__file__).resolve().parents[1]
+JANCIK = REPO / "configs" / "study" / "jancik2021.toml"
+BASE = (REPO / "configs" / "lobovsky_03.toml").as_posix()
+G = 9.81
+
+
+def study_text(grid: str, extra: str = "", rules: str = "", name: str = "t") -> str:
+    return (f'name = "{name}"\nbase = "{BASE}"\n{extra}\n[set]\n"numerics.dx" = 0.03\n'
+            f'"output.frame_interval" = 0.01\n"time.t_end" = 0.05\n[grid]\n{grid}\n[rules]\n{rules}\n')
+
+
+def write_study(tmp_path, text, name="study.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+# ----------------------------------------------------------------------------- expansion
+def test_jancik2021_expands_to_the_nine_cases():
+    st = load_study(JANCIK)
+    assert st.name == "jancik2021"
+    assert len(st.cases) == 9
+    names = [c.name for c in st.cases]
+    assert "A0.50_X3.37" in names and "A1.00_X0.84" in names and "A0.25_X13.47" in names
+    assert sorted(round(c.X, 2) for c in st.cases) == [0.84, 1.68, 1.68, 3.37, 3.37, 3.37, 6.73, 6.73, 13.47]
+    for c in st.cases:
+        s = c.scene
+        assert not c.error and s is not None
+        assert s.name == c.name
+        y0 = s.column.height
+        assert s.column.width == 0.6
+        assert s.tank.length == pytest.approx(0.6 + c.params["d"])
+        assert c.params["d"] in (0.505, 1.01, 2.02) or min(abs(c.params["d"] - v) for v in (0.505, 1.01, 2.02)) < 1e-12
+        T_end = max(8.0, c.X + 6.0)
+        assert s.time.t_end == pytest.approx(T_end * math.sqrt(y0 / G))
+        assert s.tank.height == pytest.approx(max(1.2, 6 * y0))
+        assert s.numerics.dx == 0.003
+        assert s.output.frame_interval == 0.02
+        assert any(a.name == "wall" and a.wall == "right" for a in s.sensors.arrays)
+        # the resolved scene reads back to itself (resume compares it byte for byte)
+        assert loads_scene(s.to_toml()).to_toml() == s.to_toml()
+
+
+def test_command_line_overrides_and_rule_precedence():
+    st = load_study(JANCIK, ["numerics.dx=0.01", "time.t_end=0.05"])
+    assert all(c.scene.numerics.dx == 0.01 and c.scene.time.t_end == 0.05 for c in st.cases)
+    st = load_study(JANCIK, ["T_end=0.3"])           # a named parameter beats the T_end rule too
+    c = st.case("A1.00_X0.84")
+    assert c.scene.time.t_end == pytest.approx(0.3 * math.sqrt(0.6 / G))
+    assert c.params["T_end"] == pytest.approx(0.3)
+    st = load_study(JANCIK, ["tank.height=4.0"])     # ... and the tank.height rule
+    assert all(c.scene.tank.height == 4.0 for c in st.cases)
+    with pytest.raises(StudyError, match="grid parameter"):
+        load_study(JANCIK, ["tank.length=2.0"])     # set by wall_distance in [grid]
+    with pytest.raises(StudyError, match="grid parameter"):
+        load_study(JANCIK, ["X=2"])
+    with pytest.raises(StudyError, match="unknown key 'numerics.dxx'.*numerics.dx"):
+        load_study(JANCIK, ["numerics.dxx=0.01"])
+
+
+def test_named_parameters_A_and_X(tmp_path):
+    p = write_study(tmp_path, study_text("A = [0.25, 0.5]\nX = [2.0, 4.0]",
+                                         extra='case_name = "A{A:.2f}_X{X:.1f}_{i}"'))
+    st = load_study(p)
+    assert [c.name for c in st.cases] == ["A0.25_X2.0_0", "A0.25_X4.0_1", "A0.50_X2.0_2", "A0.50_X4.0_3"]
+    c = st.case("A0.50_X4.0_3")
+    assert c.scene.column.height == pytest.approx(0.3)
+    assert c.scene.tank.length == pytest.approx(0.6 + 4.0 * 0.3)
+    assert c.scene.time.t_end == 0.05                 # from [set]; no rule
+    assert "A = 0.5" in c.scene.description and c.scene.description.startswith("t case A0.50_X4.0_3")
+
+
+def test_default_names_nested_tables_and_rule_expressions(tmp_path):
+    text = (f'base = "{BASE}"\n[set.numerics]\ndx = 0.03\n[grid.column]\nheight = [0.15, 0.3]\n'
+            '[rules]\n"time.t_end" = "0.1 * sqrt(y0 / g) + min(d, 1) * 0"\n"tank.height" = 2.5\n')
+    st = loads_study(text, tmp_path / "nested.toml")
+    assert st.name == "nested"
+    assert [c.name for c in st.cases] == ["height0.15", "height0.3"]
+    assert st.cases[1].scene.time.t_end == pytest.approx(0.1 * math.sqrt(0.3 / G))
+    assert st.cases[0].scene.tank.height == 2.5
+    assert st.cases[0].scene.numerics.dx == 0.03
+
+
+@pytest.mark.parametrize("grid, rules, extra, msg", [
+    ('"column.height" = [0.15, 0.3]', '"tank.length" = "x0 + 1"', "", "cannot set the geometry"),
+    ('"column.height" = [0.15, 0.3]', 'T_end = "__import__(1)"', "", "functions are|not allowed|unknown name"),
+    ('"column.height" = [0.15, 0.3]', 'T_end = "Z + 1"', "", "unknown name 'Z'"),
+    ('"column.height" = [0.15, 0.3]', 'T_end = "X.real"', "", "Attribute is not allowed"),
+    ('"column.height" = [0.15, 0.3]', "", 'case_name = "same"', "both named 'same'"),
+    ('"column.height" = [0.15, 0.3]', "", 'case_name = "a/{y0}"', "not a plain file name"),
+    ('"column.height" = [0.15, 0.15]', "", "", "lists a value twice"),
+    ('"column.height" = []', "", "", "non-empty list"),
+    ('wall_distance = [0.5]\n"tank.length" = [1.0]', "", "", "both set 'tank.length'"),
+    ('"time.t_end" = [0.1, 0.2]', "", "", "grid parameter cannot be overridden"),   # [set] has time.t_end
+], ids=["rule-geometry", "rule-call", "rule-name", "rule-attr", "dup-names", "bad-name", "dup-value",
+        "empty", "two-targets", "set-and-grid"])
+def test_study_errors(tmp_path, grid, rules, extra, msg):
+    with pytest.raises(StudyError, match=msg):
+        loads_study(study_text(grid, extra, rules), tmp_path / "bad.toml")
+
+
+def test_study_file_errors(tmp_path):
+    with pytest.raises(StudyError, match="no such study file"):
+        load_study(tmp_path / "missing.toml")
+    with pytest.raises(StudyError, match="'base'.*required"):
+        loads_study('[grid]\nX = [1]\n', tmp_path / "s.toml")
+    with pytest.raises(StudyError, match="no such scene file"):
+        loads_study('base = "nope.toml"\n', tmp_path / "s.toml")
+    with pytest.raises(StudyError, match="unknown key 'gird'"):
+        loads_study(f'base = "{BASE}"\n[gird]\nX = [1]\n', tmp_path / "s.toml")
+
+
+def test_an_invalid_case_is_reported_and_the_others_stay(tmp_path):
+    # the tank is 0.5 m high: the 0.6 m column does not fit, the others do
+    p = write_study(tmp_path, study_text('"column.height" = [0.15, 0.3, 0.6]', extra="",
+                                         rules='"tank.height" = 0.5'))
+    st = load_study(p)
+    bad = [c for c in st.cases if c.error]
+    assert len(bad) == 1 and "tank.height" in bad[0].error and bad[0].scene is None
+    assert all(c.scene is not None for c in st.cases if not c.error)
+    plan = sweep.plan_case(bad[0], tmp_path / "out" / bad[0].name)
+    assert plan.action == "invalid"
+
+
+def test_list_and_cli_input_errors(tmp_path, capsys):
+    assert sweep.main([str(JANCIK), "--list", "--set", "numerics.dx=0.01", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("-> new") == 9 and "A0.25_X13.47" in out
+    assert sweep.main([str(JANCIK), "--set", "tank.length=3", "--out", str(tmp_path)]) == sweep.EXIT_INPUT
+    assert "grid parameter" in capsys.readouterr().err
+
+
+def test_sweep_lock(tmp_path):
+    with sweep.sweep_lock(tmp_path):
+        with pytest.raises(StudyError, match="another sweep"):
+            with sweep.sweep_lock(tmp_path):
+                pass
+    assert not (tmp_path / sweep.LOCK_NAME).exists()
+    (tmp_path / sweep.LOCK_NAME).write_text("elsewhere 1")      # stale (another host): taken over
+    with sweep.sweep_lock(tmp_path):
+        pass
+
+
+# ----------------------------------------------------------------------------- coarse sweeps
+RATIO_STUDY = study_text('"numerics.max_density_ratio" = [1.5, 1.006, 1.0001]',
+                         extra='case_name = "r{numerics_max_density_ratio}"\n', name="ratio")
+# r1.006 goes unstable at step 150 (the collapse's pressure waves reach rho/rho0 = 1.007); r1.0001 is
+# not even valid: the hydrostatic start alone has rho/rho0 = 1.005 at the bed
+
+
+@pytest.mark.slow
+def test_local_sweep_failure_resume_and_skip(tmp_path, ti_cpu):
+    from taichi_sph import simulate
+    from taichi_sph.runfile import RunFile
+
+    st = load_study(write_study(tmp_path, RATIO_STUDY))
+    out = tmp_path / "out"
+    ok = st.case("r1.5")
+    # an interrupted run of one case, as if the machine had gone down
+    simulate.run(ok.scene, out / ok.name, progress=False, stop_after_steps=40, log=lambda *a: None)
+    with RunFile(out / ok.name / "run.h5") as rf:
+        assert rf.attrs["status"] == "interrupted"
+    assert sweep.plan_case(ok, out / ok.name).action == "resume"
+
+    buf = io.StringIO()
+    rep = sweep.sweep(st, out, workers=2, threads=1, stream=buf)
+    text = buf.getvalue()
+    assert rep.results["r1.5"].status == "finished" and rep.results["r1.5"].resumed
+    assert rep.results["r1.006"].status == "unstable"
+    assert "density ratio" in rep.results["r1.006"].error
+    assert rep.results["r1.0001"].status != "finished" and rep.results["r1.0001"].error
+    assert "r1.006 UNSTABLE" in text and "1/3 finished" in text
+    with RunFile(out / "r1.5" / "run.h5") as rf:
+        a = rf.attrs
+        assert a["status"] == "finished" and a["steps"] == ok.scene.derived().n_steps
+        t = rf.sensors().time
+    assert t.size == ok.scene.derived().n_steps // ok.scene.sensors.interval + 1   # no sample lost or doubled
+    # the case's scene file beside its results reruns it alone
+    assert loads_scene((out / "r1.5" / "scene.toml").read_text()).to_toml() == ok.scene.to_toml()
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["cases"]["r1.006"]["status"] == "unstable"
+
+    # rerun: the finished case is skipped (its run file untouched), the unstable one rerun
+    mtime = os.stat(out / "r1.5" / "run.h5").st_mtime_ns
+    assert sweep.main([str(tmp_path / "study.toml"), "--out", str(out), "--threads", "1"]) == sweep.EXIT_FAILED
+    assert os.stat(out / "r1.5" / "run.h5").st_mtime_ns == mtime
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["cases"]["r1.5"]["plan"]["action"] == "skip"
+    assert summary["cases"]["r1.006"]["plan"]["action"] == "restart"
+
+    # a changed scene: the finished case is refused, not silently replaced
+    st2 = load_study(tmp_path / "study.toml", ["time.t_end=0.06"])
+    assert sweep.plan_case(st2.case("r1.5"), out / "r1.5").action == "stale"
+
+
+@pytest.mark.slow
+def test_dask_sweep_two_workers(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    p = write_study(tmp_path, study_text('wall_distance = [0.3, 0.4]', extra='case_name = "d{d:.1f}"',
+                                         name="dask2"))
+    st = load_study(p)
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        buf = io.StringIO()
+        rep = sweep.sweep(st, out, scheduler=cluster.scheduler_address, threads=1, stream=buf)
+    assert {n: r.status for n, r in rep.results.items()} == {"d0.3": "finished", "d0.4": "finished"}
+    for n, r in rep.results.items():
+        assert r.steps == st.case(n).scene.derived().n_steps
+        assert (out / n / "log.txt").exists()
+    assert "2/2 finished" in buf.getvalue()
+    assert sweep.plan_case(st.case("d0.3"), out / "d0.3").action == "skip"
