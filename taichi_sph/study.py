@@ -1,0 +1,767 @@
+"""Analysis of a parameter study's run files: the paper's section 6 (Figs. 7, 9, 11, 14, eq. 19).
+
+``python -m taichi_sph.study DIR [--out renders/study] [--tau-T X] [--compare DIR ...]`` reads
+every ``DIR/<case>/run.h5`` (a sweep's output, see :mod:`taichi_sph.sweep`) through
+:func:`taichi_sph.post.load_results` and writes into ``--out``: the figures, ``study.csv``
+(every number per case), ``fits.csv`` and ``REPORT.md``. A ``discussion.md`` in ``--out`` is
+included in the report as it is (the part a person writes).
+
+Per case, from the force Phi(T) of the downstream-wall sensor array (eqs. 15-17):
+
+* the time filter, eq. (15), has the smoothing period ``tau_T = TAU_PER_DX * dx / y0`` in T
+  units (:func:`analysis_tau_T`): 0.005 at the paper's dx = 3 mm, y0 = 0.3 m (the default of
+  :data:`taichi_sph.post.DEFAULT_TAU_T`), and proportionally longer on coarser particles, whose
+  noise is slower (the particle-passing period ~ dx / v and the breathing mode of a jet a few
+  particles thick ~ 8 dx / c0 are both ~ 0.6 dx / y0 in T; the filter passes exp(-(pi f tau)^2)
+  of them, < 1e-3, while an impact peak, which an SPH sensor cannot raise faster than ~ 3h/v
+  ~ 2 dx / y0, keeps ~ 95 % of its height). Pressures (the peak, the wall maps) use it;
+* forces are smoothed once more, at ``Detector.smooth_T`` = 0.1 (``Phi_s``): the weakly
+  compressible fluid rings acoustically at periods 4 L / c0 ~ 0.3 L / y0 in T (c0 = 10 front
+  speeds, L the size of the ringing region: the impacting layer, L ~ 0.1-0.3 y0), with an
+  amplitude of +-0.3 in Phi after the impact. Water, with c0 ~ 500 front speeds, rings 50 times
+  faster and weaker; the ringing is an artefact of the model, and the maxima of the un-smoothed
+  Phi (kept in the CSV as ``*_tau``) measure it rather than the flow. A period of 0.1 takes out
+  periods < 0.15 (to < 1 %) and keeps the phase-one rise (~0.2) and plateau (~0.5);
+* the **phase-one force** (:func:`phase_one`, the detector below), the **global maximum** (of
+  ``Phi_s``), the **maximal first-impact pressure peak** (the largest filtered P of the array's
+  sensors from 0.05 before to 0.25 after the onset: the impact and its first acoustic
+  reflections), the mean ``Phi_s`` of **phase two** (T_onset + 1 ... T_onset + 3) and the
+  highest fluid particle (run-up) from the frames.
+
+The phase-one detector (all times in T, forces in Phi; :class:`Detector` holds the numbers):
+
+1. onset ``T_on`` = the first time Phi exceeds ``onset`` = 0.005 (the wall is dry before);
+2. ``Phi_s`` = Phi smoothed by eq. (15) with ``smooth_T`` = 0.1 (above);
+3. **maximum**: the first local maximum of ``Phi_s`` in ``[T_on, T_on + window_T]``
+   (``window_T`` = 1.5) after which ``Phi_s`` falls by at least ``prominence`` = 3 % of it
+   before exceeding it again; its value is ``Phi_s`` there;
+4. **plateau** (no distinct maximum, as the paper finds for X >= 6.73): the end of the steep
+   rise ``T_knee`` is the first time after the steepest rise at which dPhi_s/dT falls below
+   ``knee_slope`` = 20 % of that steepest slope; the plateau level is ``Phi_s`` at the
+   flattest point (least slope) of ``[T_knee, T_knee + plateau_T]`` (``plateau_T`` = 0.5).
+
+Fits of the phase-one values (:func:`fit_phase_one`): Phi = a^(b X) has one degree of freedom
+in log space (ln Phi = b ln(a) X), so a and b cannot both be fitted. As the paper reports it, a
+is fixed at 0.805 and b fitted; equivalently the one-parameter slope k = ln(Phi)/X (Phi =
+exp(k X), least squares through the origin of ln Phi against X, b = k / ln 0.805). The paper's
+eq. (19) is b = 1.05, k = 1.05 ln 0.805 = -0.228. A free-intercept fit ln Phi = c + k' X tests
+the hydrostatic limit Phi(0) = 1 that the paper's form imposes.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import post
+
+PAPER_A = 0.805
+PAPER_B = 1.05
+PAPER_K = PAPER_B * math.log(PAPER_A)
+TOLERANCE = 0.15            # the issue's "within 15 % of eq. (19)"
+TAU_PER_DX = 0.5            # tau_T = TAU_PER_DX * dx / y0
+PHASE_TWO_T = (1.0, 3.0)    # phase-two window, T after the onset
+IMPACT_T = (0.05, 0.25)     # first-impact window for the pressure peak: onset - 0.05 ... onset + 0.25
+END_MARGIN_T = 0.5          # a global maximum this close to the end of the run may be cut off
+FIG14_CASES = (1.68, 6.73)  # the paper's Fig. 14: X = 1.68 and 6.73 at A = 0.5
+
+
+# ============================================================================ signal analysis
+@dataclass(frozen=True)
+class Detector:
+    onset: float = 0.005
+    smooth_T: float = 0.1
+    window_T: float = 1.5
+    prominence: float = 0.03
+    knee_slope: float = 0.2
+    plateau_T: float = 0.5
+
+
+@dataclass
+class PhaseOne:
+    kind: str            # "maximum", "plateau" or "none" (the force never rises)
+    value: float         # Phi_s of the phase-one maximum / plateau level
+    T: float             # its time
+    T_onset: float       # first time Phi > onset
+    value_raw: float     # the largest Phi (as given, not smoothed) within +-smooth_T of T
+    T_knee: float = math.nan
+
+
+def smooth_force(T, Phi, det: "Detector" = None):
+    """Phi smoothed by eq. (15) with the detector's period ``smooth_T`` (in T units)."""
+    det = det or Detector()
+    return post.gaussian_time_filter(np.asarray(T, dtype=float), np.asarray(Phi, dtype=float), det.smooth_T)
+
+
+def phase_one(T, Phi, det: Detector = Detector()) -> PhaseOne:
+    """The phase-one force of a Phi(T) record; see the module docstring. The onset comes from
+    ``Phi`` as given, features and values from ``Phi_s`` (``Phi`` smoothed at ``det.smooth_T``)."""
+    T = np.asarray(T, dtype=float)
+    Phi = np.asarray(Phi, dtype=float)
+    if T.ndim != 1 or T.shape != Phi.shape or T.size < 3:
+        raise ValueError(f"phase_one: T and Phi must be 1-D, equal and >= 3 long, got {T.shape}, {Phi.shape}")
+    Phs = smooth_force(T, Phi, det)
+    above = np.flatnonzero(Phi > det.onset)
+    if above.size == 0:
+        return PhaseOne("none", math.nan, math.nan, math.nan, math.nan)
+    i_on = int(above[0])
+    T_on = float(T[i_on])
+    i_end = int(np.searchsorted(T, T_on + det.window_T, side="right"))
+    i_end = max(min(i_end, T.size), i_on + 2)
+    # 3. the first distinct local maximum in the window
+    for i in range(max(i_on, 1), min(i_end, T.size - 1)):
+        if not (Phs[i] >= Phs[i - 1] and Phs[i] > Phs[i + 1]):
+            continue
+        floor = (1.0 - det.prominence) * Phs[i]
+        j = i + 1
+        while j < T.size and Phs[j] <= Phs[i] and Phs[j] > floor:
+            j += 1
+        if j < T.size and Phs[j] <= floor:
+            k = int(np.searchsorted(T, T[i] - det.smooth_T, side="left"))
+            hi = int(np.searchsorted(T, T[i] + det.smooth_T, side="right"))
+            raw = float(np.max(Phi[k:hi]))
+            return PhaseOne("maximum", float(Phs[i]), float(T[i]), T_on, raw)
+    # 4. plateau: the flattest point after the end of the steep rise
+    slope = np.gradient(Phs, T)
+    i_steep = i_on + int(np.argmax(slope[i_on:i_end]))
+    s_max = slope[i_steep]
+    after = np.flatnonzero(slope[i_steep:i_end] < det.knee_slope * s_max)
+    i_knee = i_steep + int(after[0]) if after.size else i_end - 1
+    i_stop = int(np.searchsorted(T, T[i_knee] + det.plateau_T, side="right"))
+    i_stop = max(min(i_stop, T.size), i_knee + 1)
+    k = i_knee + int(np.argmin(slope[i_knee:i_stop]))
+    return PhaseOne("plateau", float(Phs[k]), float(T[k]), T_on, float(Phi[k]), T_knee=float(T[i_knee]))
+
+
+@dataclass
+class Fit:
+    n: int
+    b: float             # Phi = 0.805^(b X)
+    k: float             # Phi = exp(k X)
+    k_rms: float         # rms of ln Phi - k X
+    c_free: float        # ln Phi = c + k' X
+    k_free: float
+    a_free: float        # exp(k_free) as the base a of a^X with Phi(0) = exp(c_free)
+
+    @property
+    def phi0_free(self) -> float:
+        return math.exp(self.c_free)
+
+
+def fit_phase_one(X, Phi, a: float = PAPER_A) -> Fit:
+    """Least-squares fits of ln Phi against X: through the origin (b with a fixed, and k) and
+    with a free intercept. Phi must be > 0."""
+    X = np.asarray(X, dtype=float)
+    Phi = np.asarray(Phi, dtype=float)
+    ok = np.isfinite(X) & np.isfinite(Phi) & (Phi > 0)
+    X, y = X[ok], np.log(Phi[ok])
+    if X.size == 0 or not np.any(X != 0):
+        raise ValueError("fit_phase_one: no positive Phi at a non-zero X")
+    k = float(np.sum(X * y) / np.sum(X * X))
+    rms = float(np.sqrt(np.mean((y - k * X) ** 2)))
+    if X.size >= 2 and np.ptp(X) > 0:
+        k_free, c_free = (float(v) for v in np.polyfit(X, y, 1))
+    else:
+        k_free, c_free = math.nan, math.nan
+    return Fit(n=int(X.size), b=k / math.log(a), k=k, k_rms=rms, c_free=c_free, k_free=k_free,
+               a_free=math.exp(k_free) if math.isfinite(k_free) else math.nan)
+
+
+def analysis_tau_T(dx: float, y0: float) -> float:
+    """Smoothing period of eq. (15) in T units for this resolution (module docstring)."""
+    return TAU_PER_DX * dx / y0
+
+
+def ritter_phase_one(X: float, T: float) -> float:
+    """Momentum-flux estimate of the wall force from Ritter's dry-bed solution at the wall:
+    Phi = 2 U^2 H + H^2 with H = (2 - X/T)^2 / 9, U = 2 (1 + X/T) / 3 (X from the gate). The
+    incoming surge's horizontal momentum flux plus its hydrostatic force, all absorbed by the
+    wall as the jet turns upwards. An explanation of the trend with X, not a prediction."""
+    if not (T > 0) or X / T >= 2.0:
+        return 0.0
+    xi = X / T
+    H = (2.0 - xi) ** 2 / 9.0
+    U = 2.0 * (1.0 + xi) / 3.0
+    return 2.0 * U * U * H + H * H
+
+
+# ============================================================================ one case
+@dataclass
+class CaseAnalysis:
+    name: str
+    path: Path
+    status: str
+    X: float
+    A: float
+    y0: float
+    d: float
+    dx: float
+    T_end: float
+    tau_T: float
+    group: str
+    n_fluid: int
+    wall_time_s: float
+    p1: PhaseOne
+    global_max: float    # of Phi_s
+    T_global: float
+    global_near_end: bool
+    global_max_tau: float  # of Phi (pressure filter only): inflated by the acoustic ringing
+    P_peak: float        # the maximal first-impact pressure peak
+    T_P_peak: float
+    Y_P_peak: float
+    phase_two_mean: float
+    runup_Y: float       # highest fluid particle over the frames / y0
+    tank_Y: float        # tank height / y0
+    ritter_phi: float    # ritter_phase_one(X, T of the phase-one value)
+    T: np.ndarray = field(repr=False, default=None)
+    Phi: np.ndarray = field(repr=False, default=None)      # filtered at tau_T
+    Phi_s: np.ndarray = field(repr=False, default=None)    # and smoothed at Detector.smooth_T
+
+    @property
+    def paper_phi(self) -> float:
+        return float(post.paper_force_fit(self.X))
+
+    @property
+    def rel_paper(self) -> float:
+        return self.p1.value / self.paper_phi - 1.0
+
+    @property
+    def k(self) -> float:
+        return math.log(self.p1.value) / self.X if self.p1.value > 0 and self.X > 0 else math.nan
+
+    def row(self) -> dict:
+        return {"case": self.name, "X": self.X, "A": self.A, "y0_m": self.y0, "d_m": self.d, "dx_m": self.dx,
+                "status": self.status, "T_end": self.T_end, "tau_T": self.tau_T, "n_fluid": self.n_fluid,
+                "solver_time_s": self.wall_time_s, "T_onset": self.p1.T_onset,
+                "phase_one_kind": self.p1.kind, "phase_one_Phi": self.p1.value,
+                "phase_one_Phi_tau": self.p1.value_raw, "phase_one_T": self.p1.T,
+                "paper_Phi_eq19": self.paper_phi, "rel_to_paper": self.rel_paper, "k_case": self.k,
+                "ritter_Phi": self.ritter_phi, "global_max_Phi": self.global_max, "global_max_T": self.T_global,
+                "global_near_end": int(self.global_near_end), "global_max_Phi_tau": self.global_max_tau, "P_peak": self.P_peak, "P_peak_T": self.T_P_peak,
+                "P_peak_Y": self.Y_P_peak, "phase_two_mean_Phi": self.phase_two_mean,
+                "runup_Y": self.runup_Y, "tank_Y": self.tank_Y}
+
+
+def downstream_group(res: post.Results) -> str:
+    """The sensor array on the downstream (right) wall with the most sensors."""
+    arrays = post.array_groups(res.group, res.area)
+    right = [g for g in arrays if all(res.wall[i] == "right" for i in res.groups[g])]
+    if not right:
+        raise ValueError(f"{res.path}: no sensor array on the downstream wall")
+    return max(right, key=lambda g: len(res.groups[g]))
+
+
+def analyse_run(path, tau_T: float | None = None, det: Detector = Detector(), name: str | None = None,
+                keep_results: bool = False):
+    """Analyse one run file. Returns a CaseAnalysis (and the Results if ``keep_results``)."""
+    path = Path(path)
+    from .runfile import RunFile
+    with RunFile(path) as rf:
+        attrs = rf.attrs
+    y0, x0, dx = float(attrs["column_height"]), float(attrs["column_width"]), float(attrs["dx"])
+    tau_T = analysis_tau_T(dx, y0) if tau_T is None else float(tau_T)
+    sc = post.Scaling.from_attrs(attrs)
+    res = post.load_results(path, tau=sc.t_from_T(tau_T))
+    g = downstream_group(res)
+    T, Phi = res.T, res.Phi[g]
+    p1 = phase_one(T, Phi, det)
+    Phs = smooth_force(T, Phi, det)
+    X = (float(attrs["wall_x"]) - x0) / y0
+    i_g = int(np.argmax(Phs))
+    T_last = float(T[-1])
+    ix = res.groups[g]
+    P = res.P[:, ix]
+    Y = sc.Y(res.position[ix, 1])
+    if p1.kind != "none":
+        m = (T >= p1.T_onset - IMPACT_T[0]) & (T <= p1.T_onset + IMPACT_T[1])
+        sub = P[m]
+        flat = int(np.argmax(sub))
+        it, js = np.unravel_index(flat, sub.shape)
+        P_peak, T_pp, Y_pp = float(sub[it, js]), float(T[m][it]), float(Y[js])
+        w = (T >= p1.T_onset + PHASE_TWO_T[0]) & (T <= p1.T_onset + PHASE_TWO_T[1])
+        two = float(np.mean(Phs[w])) if w.any() and T_last >= p1.T_onset + PHASE_TWO_T[1] else math.nan
+    else:
+        P_peak = T_pp = Y_pp = two = math.nan
+    runup = _runup(path, y0)
+    ca = CaseAnalysis(
+        name=name or str(attrs.get("name", path.parent.name)), path=path, status=str(attrs.get("status", "")),
+        X=X, A=y0 / x0, y0=y0, d=float(attrs["wall_x"]) - x0, dx=dx, T_end=T_last, tau_T=tau_T, group=g,
+        n_fluid=int(attrs.get("n_fluid", 0)), wall_time_s=float(attrs.get("wall_time_s", 0.0)), p1=p1,
+        global_max=float(Phs[i_g]), T_global=float(T[i_g]), global_max_tau=float(np.max(Phi)),
+        global_near_end=bool(T_last - float(T[i_g]) < END_MARGIN_T),
+        P_peak=P_peak, T_P_peak=T_pp, Y_P_peak=Y_pp, phase_two_mean=two,
+        runup_Y=runup, tank_Y=float(attrs.get("tank_height", math.nan)) / y0,
+        ritter_phi=ritter_phase_one(X, p1.T) if p1.kind != "none" else math.nan, T=T, Phi=Phi, Phi_s=Phs)
+    return (ca, res) if keep_results else ca
+
+
+def _runup(path: Path, y0: float) -> float:
+    """Highest fluid particle centre over all frames, / y0 (NaN without frames)."""
+    from .runfile import RunFile
+    top = -math.inf
+    with RunFile(path) as rf:
+        for k in range(rf.n_frames):
+            y = rf.frame(k)["position"][:, 1]
+            y = y[np.isfinite(y)]
+            if y.size:
+                top = max(top, float(y.max()))
+    return top / y0 if math.isfinite(top) else math.nan
+
+
+# ============================================================================ the study
+@dataclass
+class StudyAnalysis:
+    directory: Path
+    cases: list[CaseAnalysis]
+    skipped: dict                  # case -> why it is not analysed
+    fit: Fit | None
+    sweep: dict                    # the sweep.json, if any
+
+    def by_X(self) -> dict[float, list[CaseAnalysis]]:
+        out: dict[float, list[CaseAnalysis]] = {}
+        for c in self.cases:
+            out.setdefault(round(c.X, 2), []).append(c)
+        return dict(sorted(out.items()))
+
+
+def find_runs(directory: Path) -> list[Path]:
+    return sorted(p for p in Path(directory).glob("*/run.h5"))
+
+
+def analyse_study(directory, tau_T: float | None = None, det: Detector = Detector(),
+                  log=print) -> StudyAnalysis:
+    directory = Path(directory)
+    runs = find_runs(directory)
+    if not runs:
+        raise FileNotFoundError(f"{directory}: no <case>/run.h5 files")
+    cases, skipped = [], {}
+    from .runfile import RunFile, RunFileError
+    for path in runs:
+        name = path.parent.name
+        try:
+            with RunFile(path) as rf:
+                status = str(rf.attrs.get("status", ""))
+            if status != "finished":
+                skipped[name] = f"run status {status!r}"
+                continue
+            cases.append(analyse_run(path, tau_T, det, name=name))
+        except (RunFileError, OSError, ValueError, KeyError) as exc:
+            skipped[name] = f"{type(exc).__name__}: {exc}"
+    for n, why in skipped.items():
+        log(f"  {n}: not analysed ({why})")
+    cases.sort(key=lambda c: (c.A, c.X))
+    good = [c for c in cases if c.p1.kind != "none" and c.p1.value > 0]
+    fit = fit_phase_one([c.X for c in good], [c.p1.value for c in good]) if good else None
+    sweep = {}
+    sj = directory / "sweep.json"
+    if sj.exists():
+        try:
+            sweep = json.loads(sj.read_text())
+        except (OSError, ValueError):
+            sweep = {}
+    return StudyAnalysis(directory=directory, cases=cases, skipped=skipped, fit=fit, sweep=sweep)
+
+
+# ----------------------------------------------------------------------------- the three findings
+@dataclass
+class Finding:
+    claim: str
+    verdict: str          # "confirmed", "not confirmed", "partly", "undecided"
+    evidence: str
+
+
+def findings(sa: StudyAnalysis) -> list[Finding]:
+    out = []
+    # 1. phase-one maxima depend on X, not on A
+    groups = {X: cs for X, cs in sa.by_X().items() if len(cs) >= 2}
+    spreads = []
+    for X, cs in groups.items():
+        v = np.array([c.p1.value for c in cs])
+        spreads.append((X, float(np.ptp(v) / np.mean(v)), cs))
+    allv = np.array([c.p1.value for c in sa.cases])
+    if spreads:
+        worst = max(s for _, s, _ in spreads)
+        across = float(np.max(allv) / np.min(allv)) if np.min(allv) > 0 else math.inf
+        ev = "; ".join(f"X = {X:.2f}: " + ", ".join(f"A = {c.A:.2f}: {c.p1.value:.3f}" for c in cs)
+                       + f" (spread {s:.0%})" for X, s, cs in spreads)
+        verdict = "confirmed" if worst <= TOLERANCE else ("partly" if worst <= 2 * TOLERANCE else "not confirmed")
+        out.append(Finding("Phase-one force maxima depend on X and not on A", verdict,
+                           f"{ev}. Spread = (max - min) / mean at equal X; criterion <= {TOLERANCE:.0%}. "
+                           f"Across X the values vary by a factor {across:.1f}."))
+    else:
+        out.append(Finding("Phase-one force maxima depend on X and not on A", "undecided",
+                           "no X with two or more A among the analysed cases"))
+    # 2. the first-impact pressure peak falls linearly with X
+    cs = [c for c in sa.cases if math.isfinite(c.P_peak)]
+    if len(cs) >= 3:
+        X = np.array([c.X for c in cs])
+        P = np.array([c.P_peak for c in cs])
+        p1, p0 = np.polyfit(X, P, 1)
+        r2 = 1.0 - np.sum((P - (p0 + p1 * X)) ** 2) / np.sum((P - P.mean()) ** 2)
+        rho = _spearman(X, P)
+        verdict = "confirmed" if p1 < 0 and r2 >= 0.8 else ("partly" if p1 < 0 and rho < -0.5 else "not confirmed")
+        out.append(Finding("The maximal first-impact pressure peak falls linearly with X", verdict,
+                           f"linear fit P = {p0:.2f} {p1:+.3f} X, R^2 = {r2:.2f}, Spearman rank "
+                           f"correlation {rho:+.2f} ({len(cs)} cases); criterion: slope < 0 and R^2 >= 0.8"))
+    # 3. the force in phase two is lower for A = 1.0
+    pairs = []
+    for Xk, group in sa.by_X().items():
+        ones = [c for c in group if abs(c.A - 1.0) < 1e-6 and math.isfinite(c.phase_two_mean)]
+        others = [c for c in group if abs(c.A - 1.0) >= 1e-6 and math.isfinite(c.phase_two_mean)]
+        if ones and others:
+            pairs.append((Xk, ones[0], others))
+    if pairs:
+        lower = [all(p.phase_two_mean < o.phase_two_mean for o in others) for _, p, others in pairs]
+        ev = "; ".join(f"X = {Xk:.2f}: A = 1.00: {one.phase_two_mean:.3f} vs "
+                       + ", ".join(f"A = {o.A:.2f}: {o.phase_two_mean:.3f}" for o in others)
+                       for Xk, one, others in pairs)
+        verdict = "confirmed" if all(lower) else ("partly" if any(lower) else "not confirmed")
+        out.append(Finding("The force in phase two is lower for A = 1.0", verdict,
+                           f"mean Phi over T_onset + {PHASE_TWO_T[0]:g} ... {PHASE_TWO_T[1]:g}: {ev}"))
+    else:
+        out.append(Finding("The force in phase two is lower for A = 1.0", "undecided",
+                           "no X with A = 1.0 and another A among the analysed cases"))
+    return out
+
+
+def _spearman(x, y) -> float:
+    rx = np.argsort(np.argsort(x)).astype(float)
+    ry = np.argsort(np.argsort(y)).astype(float)
+    if np.std(rx) == 0 or np.std(ry) == 0:
+        return math.nan
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+# ============================================================================ figures
+A_STYLE = {0.25: ("s", ":"), 0.5: ("o", "--"), 1.0: ("^", "-")}
+
+
+def _style(A: float):
+    key = min(A_STYLE, key=lambda a: abs(a - A))
+    return A_STYLE[key] if abs(key - A) < 1e-6 else ("D", "-.")
+
+
+def _figure(w=7.0, h=4.2, ncols=1):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(w, h), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, ncols, squeeze=False)[0]
+    return fig, axes
+
+
+def figure_force(sa: StudyAnalysis):
+    """Fig. 7: Phi(T) of every case, phase-one (triangle) and global (circle) maxima marked."""
+    fig, (ax,) = _figure(8.0, 4.6)
+    Xs = sorted({round(c.X, 2) for c in sa.cases})
+    import matplotlib
+    cmap = matplotlib.colormaps["viridis"]
+    colour = {X: cmap(i / max(1, len(Xs) - 1) * 0.9) for i, X in enumerate(Xs)}
+    for c in sa.cases:
+        marker, ls = _style(c.A)
+        col = colour[round(c.X, 2)]
+        ax.plot(c.T, c.Phi_s, ls=ls, lw=1.0, color=col, label=f"X = {c.X:.2f}, A = {c.A:.2f}")
+        if c.p1.kind != "none":
+            ax.plot(c.p1.T, c.p1.value, "v" if c.p1.kind == "maximum" else ">", ms=6, mfc="none", color=col)
+        ax.plot(c.T_global, c.global_max, "o", ms=6, mfc="none", color=col)
+    ax.set_xlabel("T (1)")
+    ax.set_ylabel(r"$\Phi$ (1)")
+    ax.set_xlim(left=0)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.legend(fontsize=7, ncol=3, frameon=False, loc="upper left")
+    ax.set_title(r"wall force; $\triangledown$ phase-one maximum, $\triangleright$ plateau, $\circ$ global "
+                 f"maximum; dx = {_dx_text(sa)}", fontsize=9)
+    return fig
+
+
+def _dx_text(sa: StudyAnalysis) -> str:
+    dxs = sorted({c.dx for c in sa.cases})
+    return ", ".join(f"{d * 1e3:g} mm" for d in dxs)
+
+
+def figure_peak_pressure(sa: StudyAnalysis):
+    """Fig. 9: the maximal first-impact pressure peak against X, with a linear fit."""
+    fig, (ax,) = _figure(6.0, 4.0)
+    cs = [c for c in sa.cases if math.isfinite(c.P_peak)]
+    for A in sorted({c.A for c in cs}):
+        sel = [c for c in cs if c.A == A]
+        ax.plot([c.X for c in sel], [c.P_peak for c in sel], _style(A)[0], ms=7, mfc="none",
+                label=f"A = {A:.2f}")
+    if len(cs) >= 2:
+        X = np.array([c.X for c in cs])
+        p1, p0 = np.polyfit(X, [c.P_peak for c in cs], 1)
+        xx = np.linspace(0, X.max() * 1.05, 50)
+        ax.plot(xx, p0 + p1 * xx, "k--", lw=1, label=f"linear fit: P = {p0:.2f} {p1:+.3f} X")
+    ax.set_xlabel("X (1)")
+    ax.set_ylabel(r"$P_{max}$ (1)")
+    ax.set_xlim(left=0)
+    ax.set_ylim(bottom=0)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.legend(fontsize=8, frameon=False)
+    ax.set_title(f"maximal first-impact pressure on the wall; dx = {_dx_text(sa)}", fontsize=9)
+    return fig
+
+
+def figure_phase_one(sa: StudyAnalysis, compare: list[StudyAnalysis] = ()):
+    """Fig. 11: phase-one force maxima against X with eq. (19) and our fits (linear and log)."""
+    fig, axes = _figure(10.0, 4.0, ncols=2)
+    xx = np.linspace(0, 14, 200)
+    for ax in axes:
+        for other in compare:
+            ax.plot([c.X for c in other.cases], [c.p1.value for c in other.cases], "x", color="0.55", ms=5,
+                    label=f"dx = {_dx_text(other)}")
+        for A in sorted({c.A for c in sa.cases}):
+            sel = [c for c in sa.cases if c.A == A and c.p1.kind != "none"]
+            ax.plot([c.X for c in sel], [c.p1.value for c in sel], _style(A)[0], ms=7, mfc="none",
+                    label=f"A = {A:.2f}")
+        ax.plot(xx, post.paper_force_fit(xx), "k-", lw=1.2, label=r"paper, eq. (19): $0.805^{1.05X}$")
+        ax.fill_between(xx, (1 - TOLERANCE) * post.paper_force_fit(xx), (1 + TOLERANCE) * post.paper_force_fit(xx),
+                        color="k", alpha=0.08, lw=0, label="eq. (19) +-15 %")
+        if sa.fit is not None:
+            ax.plot(xx, PAPER_A ** (sa.fit.b * xx), "C3--", lw=1.2,
+                    label=rf"fit: $0.805^{{{sa.fit.b:.3f}X}}$ = exp({sa.fit.k:.3f} X)")
+            if math.isfinite(sa.fit.k_free):
+                ax.plot(xx, np.exp(sa.fit.c_free + sa.fit.k_free * xx), "C2:", lw=1.2,
+                        label=rf"free intercept: {sa.fit.phi0_free:.2f} exp({sa.fit.k_free:.3f} X)")
+        ax.set_xlabel("X (1)")
+        ax.set_xlim(0, 14)
+        ax.grid(True, lw=0.4, alpha=0.5, which="both")
+    axes[0].set_ylabel(r"$\Phi$ phase one (1)")
+    axes[0].set_ylim(0, 1.1)
+    axes[1].set_yscale("log")
+    axes[1].set_ylim(0.02, 1.5)
+    axes[0].legend(fontsize=7, frameon=False)
+    fig.suptitle(f"phase-one force maxima (plateau levels for plateaus); dx = {_dx_text(sa)}", fontsize=9)
+    return fig
+
+
+def figure_wallmap(c: CaseAnalysis, res: post.Results):
+    """Fig. 14: P(T, Y) on the downstream wall from its sensor array."""
+    fig = None
+    try:
+        from . import render
+        fig = render.figure_wallmap(res, group=c.group)
+    except Exception:  # noqa: BLE001 - the colleague's renderer is optional; fall back
+        fig = None
+    if fig is None:
+        fig, (ax,) = _figure(7.0, 3.6)
+        ix = res.groups[c.group]
+        Y = res.scaling.Y(res.position[ix, 1])
+        order = np.argsort(Y)
+        step = max(1, len(res.t) // 3000)
+        mesh = ax.pcolormesh(res.T[::step], Y[order], res.P[::step][:, ix[order]].T, shading="nearest",
+                             cmap="jet", vmin=0.0, rasterized=True)
+        fig.colorbar(mesh, ax=ax, label="P (1)")
+        ax.set_xlabel("T (1)")
+        ax.set_ylabel("Y (1)")
+    ax = fig.axes[0]
+    t0 = c.p1.T_onset if math.isfinite(c.p1.T_onset) else 0.0
+    ax.set_xlim(max(0.0, t0 - 0.3), c.T_end)
+    top = c.runup_Y if math.isfinite(c.runup_Y) else c.tank_Y
+    ax.set_ylim(0, min(c.tank_Y, max(1.0, 1.05 * top)))
+    ax.set_title(f"{c.name}: P(T, Y) on the wall (X = {c.X:.2f}, A = {c.A:.2f}, dx = {c.dx * 1e3:g} mm, "
+                 rf"$\tau_T$ = {c.tau_T:.3g})", fontsize=9)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path
+
+
+# ============================================================================ the report
+CSV_NAME = "study.csv"
+FITS_NAME = "fits.csv"
+REPORT_NAME = "REPORT.md"
+DISCUSSION_NAME = "discussion.md"
+
+
+def write_csv(sa: StudyAnalysis, path: Path, compare: list[StudyAnalysis] = ()) -> Path:
+    rows = [c.row() for c in sa.cases]
+    for other in compare:
+        rows.extend({**c.row(), "case": f"{c.name}@dx{c.dx * 1e3:g}mm"} for c in other.cases)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return path
+
+
+def write_fits(sa: StudyAnalysis, path: Path, compare: list[StudyAnalysis] = ()) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["source", "dx_mm", "n", "a", "b", "k", "k_rms", "phi0_free", "k_free"])
+        w.writerow(["paper eq. (19)", 3, 9, PAPER_A, PAPER_B, f"{PAPER_K:.6g}", "", 1, f"{PAPER_K:.6g}"])
+        for s in [sa, *compare]:
+            f = s.fit
+            if f is None:
+                continue
+            w.writerow(["this study", _dx_text(s).replace(" mm", ""), f.n, PAPER_A, f"{f.b:.6g}", f"{f.k:.6g}",
+                        f"{f.k_rms:.4g}", f"{f.phi0_free:.6g}", f"{f.k_free:.6g}"])
+    return path
+
+
+def _fmt(v, spec=".3f") -> str:
+    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] = (),
+                    discussion: str = "", validation: Path | None = None) -> str:
+    L = []
+    dx = _dx_text(sa)
+    L.append("# The nine-case study of Jancik & Hyhlik (2021), section 6\n")
+    L.append(f"Generated by `python -m taichi_sph.study {sa.directory}` from the run files of "
+             f"`{sa.directory}`; particle spacing **dx = {dx}** (the paper: 3 mm). Every number below is "
+             f"in [`{CSV_NAME}`]({CSV_NAME}) and the fits in [`{FITS_NAME}`]({FITS_NAME}).\n")
+    sw = sa.sweep
+    if sw:
+        total = sum(float(c.get("wall_time_s", 0.0)) for c in sw.get("cases", {}).values())
+        L.append(f"Solver time of the cases, summed: {total / 60:.1f} min (the sweep's last invocation "
+                 f"took {float(sw.get('elapsed_s', 0)) / 60:.1f} min wall clock).\n")
+    if sa.skipped:
+        L.append("**Not analysed:** " + "; ".join(f"{n} ({w})" for n, w in sa.skipped.items()) + "\n")
+    L.append("## Method\n")
+    d = Detector()
+    L.append(f"* Pressures filtered with eq. (15) at tau_T = {TAU_PER_DX:g} dx / y0; the force Phi(T) of the "
+             f"downstream wall's sensor array, eqs. (16)-(17), smoothed once more at {d.smooth_T:g} (Phi_s) to "
+             "remove the acoustic ringing of the weakly compressible fluid (c0 = 10 front speeds; see "
+             "`taichi_sph/study.py`). The maxima of the un-smoothed Phi are in the CSV (`*_tau`).")
+    L.append(f"* Phase one: onset where Phi first exceeds {d.onset:g}; the first local maximum of Phi_s within "
+             f"{d.window_T:g} after the onset that is followed by a drop of >= {d.prominence:.0%} is the "
+             f"phase-one **maximum**; without one, the **plateau** level is Phi_s at its flattest point within "
+             f"{d.plateau_T:g} after the end of the steep rise (slope < {d.knee_slope:.0%} of the steepest).")
+    L.append(f"* Global maximum: the largest Phi_s of the run (marked * where it lies within {END_MARGIN_T:g} of "
+             "the run's end and may be cut off). Peak pressure: the largest filtered P of the array's sensors "
+             f"from {IMPACT_T[0]:g} before to {IMPACT_T[1]:g} after the onset. Phase two: the mean Phi_s over "
+             f"T_onset + {PHASE_TWO_T[0]:g} ... {PHASE_TWO_T[1]:g}.")
+    L.append("* Ritter: 2 U^2 H + H^2 of Ritter's dry-bed wave at the wall at the phase-one time "
+             "(momentum flux plus hydrostatic force of the arriving surge; an explanation, not a fit).\n")
+    L.append("## Results\n")
+    L.append("| case | X | A | onset T | phase one | Phi_1 | T_1 | eq. (19) | rel. | Ritter | global max "
+             "| T_g | P_peak | Y_peak | phase two | run-up Y / tank Y |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for c in sorted(sa.cases, key=lambda c: (c.X, c.A)):
+        L.append(f"| {c.name} | {c.X:.2f} | {c.A:.2f} | {_fmt(c.p1.T_onset, '.2f')} | {c.p1.kind} | "
+                 f"{_fmt(c.p1.value)} | {_fmt(c.p1.T, '.2f')} | {c.paper_phi:.3f} | {_fmt(c.rel_paper, '+.0%')} | "
+                 f"{_fmt(c.ritter_phi)} | {_fmt(c.global_max)}{'*' if c.global_near_end else ''} | "
+                 f"{_fmt(c.T_global, '.2f')} | {_fmt(c.P_peak, '.2f')} | {_fmt(c.Y_P_peak, '.2f')} | "
+                 f"{_fmt(c.phase_two_mean)} | {_fmt(c.runup_Y, '.1f')} / {c.tank_Y:.1f} |")
+    L.append("")
+    f = sa.fit
+    if f is not None:
+        within = sum(abs(c.rel_paper) <= TOLERANCE for c in sa.cases if c.p1.kind != "none")
+        L.append("## Fit of the phase-one maxima, eq. (19)\n")
+        L.append("Phi = a^(bX) has a single degree of freedom in log space (ln Phi = b ln(a) X): a and b "
+                 "trade off exactly, so as in the paper a = 0.805 is fixed and b fitted; the same fit as the "
+                 "one-parameter slope k = ln(Phi)/X (Phi = exp(kX), least squares through the origin in log "
+                 "space, b = k / ln 0.805).\n")
+        L.append("| | a | b | k = b ln a | rms of ln Phi - kX | free intercept Phi(0) | free slope |")
+        L.append("|---|---|---|---|---|---|---|")
+        L.append(f"| paper, eq. (19) | 0.805 | 1.05 | {PAPER_K:.3f} | | 1 (imposed) | |")
+        for s in [sa, *compare]:
+            if s.fit is None:
+                continue
+            L.append(f"| this study, dx = {_dx_text(s)} | 0.805 | {s.fit.b:.3f} | {s.fit.k:.3f} | "
+                     f"{s.fit.k_rms:.3f} | {s.fit.phi0_free:.3f} | {s.fit.k_free:.3f} |")
+        L.append("")
+        L.append(f"{within} of {f.n} phase-one values are within {TOLERANCE:.0%} of eq. (19).\n")
+    if compare:
+        L.append("## Resolution\n")
+        L.append("Phase-one value and global maximum of each case at every resolution run:\n")
+        heads = [sa, *compare]
+        L.append("| case | X | A | " + " | ".join(f"Phi_1 dx={_dx_text(s)}" for s in heads) + " | "
+                 + " | ".join(f"global dx={_dx_text(s)}" for s in heads) + " |")
+        L.append("|---|---|---|" + "---|" * (2 * len(heads)))
+        for c in sorted(sa.cases, key=lambda c: (c.X, c.A)):
+            others = [next((o for o in s.cases if o.name == c.name), None) for s in heads]
+            L.append(f"| {c.name} | {c.X:.2f} | {c.A:.2f} | "
+                     + " | ".join(_fmt(o.p1.value) if o else "–" for o in others) + " | "
+                     + " | ".join(_fmt(o.global_max) if o else "–" for o in others) + " |")
+        L.append("")
+    L.append("## The paper's findings\n")
+    L.append("| finding | verdict | evidence |")
+    L.append("|---|---|---|")
+    for fd in findings(sa):
+        L.append(f"| {fd.claim} | **{fd.verdict}** | {fd.evidence} |")
+    L.append("")
+    L.append("## Figures\n")
+    for title, name in figs.items():
+        L.append(f"**{title}**\n\n![{title}]({name})\n")
+    if validation is not None and validation.exists():
+        L.append(f"Resolution and validation results of the solver: [{validation}]({_rel(validation)}).\n")
+    if discussion:
+        L.append(discussion.strip() + "\n")
+    return "\n".join(L)
+
+
+def _rel(p: Path) -> str:
+    return "../validation/REPORT.md" if p.name == "REPORT.md" and p.parent.name == "validation" else str(p)
+
+
+def write_report(directory, out=Path("renders/study"), tau_T: float | None = None,
+                 compare=(), log=print) -> Path:
+    """Analyse ``directory`` and write the figures, CSVs and REPORT.md into ``out``."""
+    directory, out = Path(directory), Path(out)
+    sa = analyse_study(directory, tau_T, log=log)
+    others = [analyse_study(Path(c), tau_T, log=log) for c in compare]
+    out.mkdir(parents=True, exist_ok=True)
+    figs = {}
+    figs["Fig. 7: wall force of every case"] = _save(figure_force(sa), out / "fig07_force.png").name
+    figs["Fig. 9: maximal first-impact pressure peak"] = _save(figure_peak_pressure(sa),
+                                                               out / "fig09_peak_pressure.png").name
+    figs["Fig. 11: phase-one force maxima and eq. (19)"] = _save(figure_phase_one(sa, others),
+                                                                 out / "fig11_phase_one.png").name
+    for X in FIG14_CASES:
+        c = next((c for c in sa.cases if abs(c.X - X) < 0.01 and abs(c.A - 0.5) < 1e-6), None)
+        if c is None:
+            continue
+        _, res = analyse_run(c.path, c.tau_T, name=c.name, keep_results=True)
+        name = f"fig14_wallmap_X{X:.2f}.png"
+        figs[f"Fig. 14: wall pressure P(T, Y), X = {X:.2f}, A = 0.5"] = _save(figure_wallmap(c, res), out / name).name
+    write_csv(sa, out / CSV_NAME, others)
+    write_fits(sa, out / FITS_NAME, others)
+    disc = out / DISCUSSION_NAME
+    text = report_markdown(sa, figs, others, disc.read_text() if disc.exists() else "",
+                           validation=Path("renders/validation/REPORT.md"))
+    path = out / REPORT_NAME
+    path.write_text(text)
+    return path
+
+
+# ============================================================================ CLI
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m taichi_sph.study",
+                                description="Analyse a study's run files and write the report.")
+    p.add_argument("directory", type=Path, help="the sweep's output directory (holding <case>/run.h5)")
+    p.add_argument("--out", type=Path, default=Path("renders/study"), help="report directory")
+    p.add_argument("--tau-T", type=float, help=f"smoothing period of eq. (15) in T (default {TAU_PER_DX:g} dx/y0)")
+    p.add_argument("--compare", type=Path, nargs="*", default=[],
+                   help="other study directories (e.g. other dx) to tabulate beside this one")
+    p.add_argument("--print", action="store_true", help="also print the table of the cases")
+    args = p.parse_args(argv)
+    try:
+        path = write_report(args.directory, args.out, args.tau_T, args.compare)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.print:
+        sa = analyse_study(args.directory, args.tau_T, log=lambda *a: None)
+        for c in sa.cases:
+            print(f"{c.name:14s} X={c.X:6.2f} A={c.A:.2f} {c.p1.kind:8s} Phi1={c.p1.value:.3f} "
+                  f"(paper {c.paper_phi:.3f}, {c.rel_paper:+.0%}) T1={c.p1.T:.2f} global={c.global_max:.3f} "
+                  f"T_g={c.T_global:.2f} P_peak={c.P_peak:.2f}")
+    print(f"report: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
