@@ -333,7 +333,7 @@ class FrameRenderer:
         if W < 64 or H < 48:
             raise RenderError(f"frame size {W}x{H} is too small (at least 64x48 pixels)")
         self.lut = colour_table(settings.cmap)
-        dpi = H / 7.2                                # the layout scales with the frame
+        dpi = 100.0 * math.sqrt(H / 720.0)           # 100 at 720 lines; fonts stay legible
         fig = Figure(figsize=(W / dpi, H / dpi), dpi=dpi)
         fig.patch.set_facecolor("white")
         canvas = FigureCanvasAgg(fig)
@@ -373,7 +373,8 @@ class FrameRenderer:
         self.base = np.empty((ah, aw, 3), dtype=np.uint8)
         self.base[:] = BACKGROUND
         spacing_px = (self.dx / self.units.y0) * self.pixmap.pixels_per_unit()
-        self.offsets = disc_offsets(settings.dot_scale * spacing_px)
+        # at least 1.5 px across (2 x 2 pixels), so that a zoomed-out fluid has no holes
+        self.offsets = disc_offsets(max(settings.dot_scale * spacing_px, 1.5))
         walls = np.asarray(walls, dtype=np.float64).reshape(-1, 2) / self.units.y0
         if len(walls):                               # a closed grey band, whatever the zoom
             row, col = self.pixmap.to_pixels(walls[:, 0], walls[:, 1])
@@ -433,8 +434,9 @@ class FrameRenderer:
         renderer = self.canvas.get_renderer()
         self.label.draw(renderer)
         ext = self.label.get_bbox_patch().get_window_extent(renderer)
-        c0, c1 = int(math.floor(ext.x0)), int(math.ceil(ext.x1)) + 1
-        r0, r1 = self.H - int(math.ceil(ext.y1)) - 1, self.H - int(math.floor(ext.y0))
+        # the box's pixels with a 2-pixel margin for its border (inside the restored region)
+        c0, c1 = int(math.floor(ext.x0)) - 2, int(math.ceil(ext.x1)) + 2
+        r0, r1 = self.H - int(math.ceil(ext.y1)) - 2, self.H - int(math.floor(ext.y0)) + 2
         buf = np.asarray(self.canvas.buffer_rgba())
         out[r0:r1, c0:c1] = buf[r0:r1, c0:c1, :3]
         return out
