@@ -26,7 +26,8 @@ paper's Figs. 8-18: fluid particles as small dots coloured by a non-dimensional 
 on non-dimensional axes X = x / y0, Y = y / y0 with equal aspect, the wall particles in grey,
 a colour bar with its label and the time T = t sqrt(g / y0) on each frame. ``--window X0 X1
 Y0 Y1`` (non-dimensional) makes a close-up, e.g. near the impacted wall; the default shows
-the walls and the initial column. ``--at T ...`` renders the frames nearest the given times
+the tank from wall to wall and from the bed to the highest fluid of the frames rendered
+(single droplets above it are cut). ``--at T ...`` renders the frames nearest the given times
 instead of ``--every N``.
 
 The colour range is fixed over the whole sequence, so that frames can be compared: either
@@ -232,20 +233,32 @@ class FrameSettings:
     png_compression: int = 1        # zlib level of the PNG files (1: fast, 9: small)
 
 
-def default_window(run: RunFile, units: Units) -> tuple[float, float, float, float]:
-    """The walls and the fluid of the first frame, with a margin of two particle spacings."""
-    pts = [run.wall_position()]
-    if run.n_frames:
-        pts.append(np.asarray(run.frame(0)["position"], dtype=np.float64))
-    pts = np.concatenate([p.reshape(-1, 2) for p in pts])
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    if len(pts) == 0:
-        raise RenderError(f"{run.path}: no walls and no frames, so there is nothing to frame; "
-                          "give --window")
+def default_window(run: RunFile, units: Units, frames: list[int] | None = None
+                   ) -> tuple[float, float, float, float]:
+    """The tank and the fluid: X over the walls (or the fluid), Y from the bed to the highest
+    fluid of the frames (the 99.9th percentile of each frame, so that single droplets do not
+    count, and at least the initial column), with a margin of two particle spacings."""
+    frames = list(range(run.n_frames)) if frames is None else list(frames)
+    walls = run.wall_position().reshape(-1, 2)
+    walls = walls[np.isfinite(walls).all(axis=1)] / units.y0
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for k in frames:
+        pos = np.asarray(run.frame(k)["position"], dtype=np.float64)
+        pos = pos[np.isfinite(pos).all(axis=1)] / units.y0
+        if len(pos):
+            lo = np.minimum(lo, np.percentile(pos, 0.1, axis=0))
+            hi = np.maximum(hi, np.percentile(pos, 99.9, axis=0))
+    if len(walls):
+        lo[0], hi[0] = walls[:, 0].min(), walls[:, 0].max()
+        lo[1] = walls[:, 1].min()
+        top = max(hi[1], 1.0) if np.isfinite(hi[1]) else walls[:, 1].max()
+        hi[1] = min(top, walls[:, 1].max())
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise RenderError(f"{run.path}: no walls and no fluid in the frames, so there is "
+                          "nothing to frame; give --window")
     m = 2.0 * float(run.attrs.get("dx", 0.0)) / units.y0
-    lo, hi = pts.min(axis=0) / units.y0 - m, pts.max(axis=0) / units.y0 + m
-    if hi[0] - lo[0] <= 0 or hi[1] - lo[1] <= 0:
-        hi = np.maximum(hi, lo + 1.0)
+    lo, hi = lo - m, hi + m
+    hi = np.maximum(hi, lo + 1e-3)
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
@@ -281,7 +294,7 @@ def plan_frames(run: RunFile, settings: FrameSettings, frames: list[int]) -> Fra
         raise RenderError(f"--vmax ({settings.vmax:g}) must be above --vmin ({settings.vmin:g})")
     units = Units.of(run.attrs)
     window = check_window(settings.window if settings.window is not None
-                          else default_window(run, units))
+                          else default_window(run, units, frames))
     x0, x1, y0, y1 = window
     lo, hi, vmax_all, vmin_all, seen = [], [], -np.inf, np.inf, 0
     for k in frames:
@@ -646,11 +659,16 @@ def figure_force(runs, *, tau: float | None = None, groups: list[str] | None = N
 
 def figure_wallmap(run, *, group: str | None = None, tau: float | None = None,
                    vmin: float | None = 0.0, vmax: float | None = None, cmap: str = "jet",
+                   T_range: tuple[float, float] | None = None, Y_max: float | None = None,
                    max_columns: int = 3000) -> Figure:
     """Fig. 14: the filtered wall pressure P(T, Y) of a sensor array as a colour map.
 
     ``group``: the array (default: the one on the downstream wall with the most sensors).
-    ``max_columns`` limits the time samples drawn (every n-th filtered sample).
+    Defaults that keep the map readable: ``vmax`` the 99.5th percentile of the filtered P
+    where the wall is wet (P > 0.01; higher values get the top colour, the bar shows an
+    arrow), ``T_range`` from just before the first wetting to the end, ``Y_max`` a little
+    above the highest sensor ever wet. ``max_columns`` limits the time samples drawn (every
+    n-th filtered sample).
     """
     res = _results(run, tau)
     if group is None:
@@ -667,13 +685,27 @@ def figure_wallmap(run, *, group: str | None = None, tau: float | None = None,
     Y = res.scaling.Y(res.position[ix, 1])
     order = np.argsort(Y)
     ix, Y = ix[order], Y[order]
-    step = max(1, int(math.ceil(len(res.t) / max_columns)))
-    T = res.T[::step]
-    P = res.P[::step][:, ix]
+    T_all, P_all = res.T, res.P[:, ix]
+    wet = P_all > 0.01
+    if T_range is None:
+        rows = np.flatnonzero(wet.any(axis=1))
+        t0 = max(float(T_all[rows[0]]) - 0.25, float(T_all[0])) if len(rows) else float(T_all[0])
+        T_range = (t0, float(T_all[-1]))
+    if Y_max is None:
+        cols = np.flatnonzero(wet.any(axis=0))
+        Y_max = float(min(Y[-1], 1.1 * Y[cols[-1]] + 0.05)) if len(cols) else float(Y[-1])
+    if vmax is None:
+        vmax = float(np.percentile(P_all[wet], 99.5)) if wet.any() else 1.0
+    step = max(1, int(math.ceil(len(T_all) / max_columns)))
+    T, P = T_all[::step], P_all[::step]
     fig, (ax,) = _report_figure(7.0, 3.6)
     mesh = ax.pcolormesh(T, Y, P.T, shading="nearest", cmap=cmap, vmin=vmin, vmax=vmax,
                          rasterized=True)
-    fig.colorbar(mesh, ax=ax, label=r"$P$ (1)")
+    above, below = bool((P_all > vmax).any()), vmin is not None and bool((P_all < vmin).any())
+    fig.colorbar(mesh, ax=ax, label=r"$P$ (1)",
+                 extend={(0, 0): "neither", (0, 1): "max", (1, 0): "min", (1, 1): "both"}[(below, above)])
+    ax.set_xlim(*T_range)
+    ax.set_ylim(max(float(Y[0]) - 0.5 * (Y[1] - Y[0]), 0.0), Y_max)
     ax.set_xlabel(r"$T$ (1)")
     ax.set_ylabel(r"$Y$ (1)")
     ax.set_title(f"{_case_label(res)}: pressure on the wall ({group}), "
@@ -709,9 +741,16 @@ def figure_sensors(run, *, names: list[str] | None = None, tau: float | None = N
         if raw:
             ax.plot(res.T, res.P_raw[:, i], lw=0.5, color="0.75", label="raw")
         ax.plot(res.T, res.P[:, i], lw=1.2, color="C0", label="SPH, filtered")
+        shown = [res.P[:, i]]
         if n in experiment:
             Te, Pe = (np.asarray(a, dtype=float) for a in experiment[n])
             ax.plot(Te, Pe, lw=1.0, color="k", label=experiment_label)
+            shown.append(Pe)
+        # the range of what is compared (the raw spikes may leave it)
+        lo = min(0.0, *(float(np.nanmin(a)) for a in shown if a.size))
+        hi = max(float(np.nanmax(a)) for a in shown if a.size) if any(a.size for a in shown) else 1.0
+        span = (hi - lo) or 1.0
+        ax.set_ylim(lo - 0.06 * span, hi + 0.12 * span)
         ax.set_ylabel(r"$P$ (1)")
         ax.text(0.01, 0.92, n, transform=ax.transAxes, ha="left", va="top", fontsize=9,
                 fontweight="bold")

@@ -69,7 +69,9 @@ def xdmf_text(run: RunFile, h5name: str) -> str:
     """The XDMF document of an open run file whose HDF5 file is called ``h5name``."""
     attrs = run.attrs
     n_frames = run.n_frames            # complete frames: the grids of the collection
-    rows = run.frame_rows              # rows allocated (more while a run goes on): the dataspace
+    # rows allocated in the frame datasets (more than n_frames while a run goes on), the
+    # dataspace of the hyperslabs; readers without frame_rows know only trimmed files
+    rows = getattr(run, "frame_rows", n_frames)
     times = run.frame_times
     walls = run.wall_position()
     if n_frames:

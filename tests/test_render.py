@@ -102,10 +102,15 @@ def test_particle_of_highest_pressure_has_the_top_colour(run_path, frames):
     a = np.asarray(Image.open(frames[-1]).convert("RGB"))
     r, c = figure_pixel(renderer, fr["position"][i_max])
     assert tuple(a[r, c]) == tuple(top)
-    # and the free surface (lowest pressure, top row) is at the low end of the map
-    i_min = int(np.argmin(fr["pressure"]))
-    r, c = figure_pixel(renderer, fr["position"][i_min])
-    assert np.abs(a[r, c].astype(int) - bottom.astype(int)).max() <= 60
+    # a particle at the free surface (top row, mid-column) has the colour of its own value,
+    # near the low end of the map
+    i = (NX // 2) * NY + NY - 1
+    P = fr["pressure"][i] / (RHO0 * G * Y0)
+    r, c = figure_pixel(renderer, fr["position"][i])
+    lut = render.colour_table("jet")
+    assert tuple(a[r, c]) == tuple(lut[render.colour_index(P, settings.vmin, settings.vmax)])
+    assert render.colour_index(P, settings.vmin, settings.vmax) < 20
+    assert np.abs(a[r, c].astype(int) - bottom.astype(int)).max() < 80
 
 
 def test_window_crops(run_path):
