@@ -133,7 +133,7 @@ def write_xdmf(run_path, xdmf_path=None) -> Path:
     """
     run_path = Path(run_path)
     xdmf_path = run_path.with_suffix(".xdmf") if xdmf_path is None else Path(xdmf_path)
-    if xdmf_path.resolve().parent != run_path.resolve().parent:
+    if xdmf_path.absolute().parent != run_path.absolute().parent:
         raise ValueError(f"the XDMF file {xdmf_path} must lie beside the run file {run_path}")
     if ":" in run_path.name:
         raise ValueError(f"{run_path.name}: XDMF cannot reference a file name with ':'")
