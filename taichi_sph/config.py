@@ -17,9 +17,13 @@ DEFAULTS_PATH = Path(__file__).with_name("defaults.toml")
 WALL_NAMES = ("left", "bottom", "right")
 PRECISIONS = ("f32", "f64")
 MIN_PARTICLES_ACROSS = 4      # fewer particles across the column than this cannot resolve it
-CFL_MAX = 0.4                 # the largest CFL number of eq. (13) that stays stable (tests/test_stability.py)
+CFL_MAX = 0.3                 # the largest CFL number of eq. (13) found stable (tests/test_stability.py)
 KERNEL_RADIUS = 3.0           # truncation radius R of the Gaussian kernel, eq. (1)
 MAX_PARTICLES = 50_000_000    # beyond this the memory of one process is the problem, not the physics
+MAX_GAMMA = 100.0             # the Tait exponent: 7 for water; (rho/rho0)^gamma overflows beyond this
+MAX_INT = 2**31 - 1           # whole-number keys go to the device as 32-bit integers
+MAX_FLUSH_SAMPLES = 1_000_000 # the sensor buffer lives on the device
+MAX_SCENE_BYTES = 1 << 20     # a scene file is a few kB; refuse to read /dev/zero
 
 
 class ConfigError(ValueError):
@@ -58,6 +62,7 @@ class Numerics:
     viscosity_epsilon: float
     shepard_interval: int
     wall_layers: int
+    clamp_wall_pressure: bool
     precision: str
     check_interval: int
     max_density_ratio: float
@@ -180,18 +185,28 @@ def load_scene(path, overrides: list[str] | tuple[str, ...] = ()) -> Scene:
     """Read a case file, merge it over the defaults, apply ``KEY=VALUE`` overrides, validate."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SCENE_BYTES + 1)
+        if len(raw) > MAX_SCENE_BYTES:
+            raise ConfigError(f"{path}: more than {MAX_SCENE_BYTES >> 10} KiB; not a scene file")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such scene file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: a directory, not a scene file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text (UTF-8) file ({exc.reason} at byte {exc.start})") from None
+    except (OSError, ValueError) as exc:
         raise ConfigError(f"{path}: cannot read the scene file ({exc})") from None
     return loads_scene(text, overrides, source=str(path), default_name=path.stem)
 
 
 def loads_scene(text: str, overrides=(), source: str = "<string>", default_name: str = "scene") -> Scene:
+    if not isinstance(text, str):
+        raise ConfigError(f"{source}: the scene must be TOML text, got {_tname(text)}")
     try:
         case = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ConfigError(f"{source}: not valid TOML ({exc})") from None
     defaults = load_defaults()
     if "name" not in case:
@@ -224,6 +239,8 @@ def _suggest(key: str, table: dict) -> str:
 
 
 def _apply_override(merged: dict, defaults: dict, item: str) -> None:
+    if not isinstance(item, str):
+        raise ConfigError(f"--set {item!r}: expected a KEY=VALUE string")
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. numerics.dx=0.012")
     key, raw = item.split("=", 1)
@@ -241,7 +258,7 @@ def _apply_override(merged: dict, defaults: dict, item: str) -> None:
         raise ConfigError(f"--set: '{key}' is a table; set one of its keys")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError, KeyError):
         value = raw  # a bare word is taken as a string: --set numerics.precision=f64
     node[parts[-1]] = value
 
@@ -251,18 +268,38 @@ def _tname(v) -> str:
     return type(v).__name__
 
 
+def _short(v) -> str:
+    """repr of a value, cut to a readable length (a 400-digit integer, a long string)."""
+    r = repr(v)
+    return r if len(r) <= 40 else r[:30] + "..." + r[-6:]
+
+
+def _as_float(v) -> float | None:
+    """A TOML number as a float, or None when it is not a number or too large for one."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
 def _num(d: dict, key: str, path: str, *, positive=False, nonneg=False, integer=False) -> float:
     v = d[key]
     dotted = f"{path}.{key}" if path else key
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"'{dotted}' must be a number, got {_tname(v)} {v!r}")
+        raise ConfigError(f"'{dotted}' must be a number, got {_tname(v)} {_short(v)}")
     if integer:
         if isinstance(v, float):
+            if not math.isfinite(v):
+                raise ConfigError(f"'{dotted}' must be finite, got {v!r}")
             if not v.is_integer():
                 raise ConfigError(f"'{dotted}' must be a whole number, got {v!r}")
             v = int(v)
-    if not math.isfinite(v):
-        raise ConfigError(f"'{dotted}' must be finite, got {v!r}")
+        if abs(v) > MAX_INT:
+            raise ConfigError(f"'{dotted}' = {_short(v)} is too large (at most {MAX_INT})")
+    if not math.isfinite(_as_float(v)):
+        raise ConfigError(f"'{dotted}' must be finite, got {_short(v)}")
     if positive and not v > 0:
         raise ConfigError(f"'{dotted}' must be > 0, got {v!r}")
     if nonneg and v < 0:
@@ -274,16 +311,29 @@ def _str(d: dict, key: str, path: str, choices=None) -> str:
     v = d[key]
     dotted = f"{path}.{key}" if path else key
     if not isinstance(v, str):
-        raise ConfigError(f"'{dotted}' must be a string, got {_tname(v)} {v!r}")
+        raise ConfigError(f"'{dotted}' must be a string, got {_tname(v)} {_short(v)}")
     if choices is not None and v not in choices:
-        raise ConfigError(f"'{dotted}' must be one of {', '.join(map(repr, choices))}, got {v!r}")
+        raise ConfigError(f"'{dotted}' must be one of {', '.join(map(repr, choices))}, got {_short(v)}")
+    _check_text(v, dotted)
     return v
+
+
+def _check_text(v: str, dotted: str) -> None:
+    """Text that the run file (UTF-8) and the resolved TOML can hold: no lone surrogates, no
+    control characters other than newline and tab."""
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ConfigError(f"'{dotted}' is not valid Unicode text") from None
+    bad = [c for c in v if (ord(c) < 0x20 and c not in "\n\t") or 0x7F <= ord(c) < 0xA0]
+    if bad:
+        raise ConfigError(f"'{dotted}' contains the control character {bad[0]!r}")
 
 
 def _bool(d: dict, key: str, path: str) -> bool:
     v = d[key]
     if not isinstance(v, bool):
-        raise ConfigError(f"'{path}.{key}' must be true or false, got {_tname(v)} {v!r}")
+        raise ConfigError(f"'{path}.{key}' must be true or false, got {_tname(v)} {_short(v)}")
     return v
 
 
@@ -307,6 +357,7 @@ def _entries(value, path: str, allowed: dict) -> list[dict]:
             raise ConfigError(f"'{where}.name' must be a non-empty string")
         if len(e["name"]) > 64 or not e["name"].isprintable():
             raise ConfigError(f"'{where}.name' must be at most 64 printable characters")
+        _check_text(e["name"], f"{where}.name")
         out.append(e)
     return out
 
@@ -321,10 +372,10 @@ def _build(d: dict, source: str) -> Scene:
     t = d["tank"]
     walls = t["walls"]
     if not isinstance(walls, list) or not all(isinstance(w, str) for w in walls):
-        raise ConfigError(f"'tank.walls' must be a list of strings from {list(WALL_NAMES)}, got {walls!r}")
+        raise ConfigError(f"'tank.walls' must be a list of strings from {list(WALL_NAMES)}, got {_short(walls)}")
     for w in walls:
         if w not in WALL_NAMES:
-            raise ConfigError(f"'tank.walls': unknown wall {w!r}; walls are {', '.join(WALL_NAMES)}")
+            raise ConfigError(f"'tank.walls': unknown wall {_short(w)}; walls are {', '.join(WALL_NAMES)}")
     if len(set(walls)) != len(walls):
         raise ConfigError(f"'tank.walls' names a wall twice: {walls!r}")
     if "bottom" not in walls:
@@ -351,6 +402,7 @@ def _build(d: dict, source: str) -> Scene:
         viscosity_epsilon=_num(n, "viscosity_epsilon", "numerics", positive=True),
         shepard_interval=_num(n, "shepard_interval", "numerics", nonneg=True, integer=True),
         wall_layers=_num(n, "wall_layers", "numerics", positive=True, integer=True),
+        clamp_wall_pressure=_bool(n, "clamp_wall_pressure", "numerics"),
         precision=_str(n, "precision", "numerics", PRECISIONS),
         check_interval=_num(n, "check_interval", "numerics", positive=True, integer=True),
         max_density_ratio=_num(n, "max_density_ratio", "numerics", positive=True),
@@ -364,9 +416,8 @@ def _build(d: dict, source: str) -> Scene:
         pos = e["position"]
         if pos is not None:
             if (not isinstance(pos, list) or len(pos) != 2
-                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                               for v in pos)):
-                raise ConfigError(f"'{where}.position' must be [x, y] in m, got {pos!r}")
+                    or not all(_as_float(v) is not None and math.isfinite(_as_float(v)) for v in pos)):
+                raise ConfigError(f"'{where}.position' must be [x, y] in m, got {_short(pos)}")
             if e["height"] is not None or e["x"] is not None:
                 raise ConfigError(f"'{where}': give either position or wall with height/x, not both")
             points.append(PointSensor(name=e["name"], wall="", height=0.0, x=0.0,
@@ -397,12 +448,66 @@ def _build(d: dict, source: str) -> Scene:
     o = d["output"]
     output = Output(frame_interval=_num(o, "frame_interval", "output", nonneg=True),
                     checkpoint_interval=_num(o, "checkpoint_interval", "output", nonneg=True),
-                    flush_samples=_num(o, "flush_samples", "output", positive=True, integer=True),
+                    flush_samples=_flush_samples(o),
                     progress=_bool(o, "progress", "output"))
     scene = Scene(name=name, description=description, tank=tank, column=column, fluid=fluid,
                   numerics=numerics, time=time, sensors=sensors, output=output, source=source)
     _check_consistency(scene)
     return _drop_missing_wall_sensors(scene)
+
+
+def _flush_samples(o: dict) -> int:
+    n = _num(o, "flush_samples", "output", positive=True, integer=True)
+    if n > MAX_FLUSH_SAMPLES:
+        raise ConfigError(f"'output.flush_samples' = {n} is too large (at most {MAX_FLUSH_SAMPLES}; "
+                          "the buffer lives on the device)")
+    return n
+
+
+def _check_numbers(s: Scene) -> None:
+    """The derived numbers (c0, dt, steps, the hydrostatic compression) are finite and make
+    sense, so that ``Scene.derived`` and the solver never overflow or divide by zero."""
+    n, f, c, tm = s.numerics, s.fluid, s.column, s.time
+    front = math.sqrt(2.0 * f.gravity * c.height)
+    if n.c0 > 0:
+        c0, c0_key = n.c0, "numerics.c0"
+    else:
+        c0, c0_key = n.sound_speed_factor * front, "numerics.sound_speed_factor"
+    if not (math.isfinite(c0) and c0 > 0 and math.isfinite(front)):
+        raise ConfigError(f"'{c0_key}' with 'fluid.gravity' = {f.gravity} and 'column.height' = {c.height} "
+                          f"gives the sound speed c0 = {c0!r} m/s; it must be finite and > 0")
+    # the column's own weight compresses the bed layer to rho/rho0 = (1 + gamma g y0 / c0^2)^(1/gamma)
+    if f.gamma > MAX_GAMMA:
+        raise ConfigError(f"'fluid.gamma' = {f.gamma} is far beyond the Tait exponents of liquids (7 for "
+                          f"water); at most {MAX_GAMMA}")
+    log_ratio = math.log1p(f.gamma * f.gravity * c.height / c0 / c0) / f.gamma
+    if not log_ratio < math.log(n.max_density_ratio):
+        ratio = math.exp(min(log_ratio, 700.0))
+        raise ConfigError(f"'{c0_key}' gives c0 = {c0:.3g} m/s, so low that the column's weight alone "
+                          f"compresses the water at the bed to rho/rho0 = (1 + 'fluid.gamma' g y0 / c0^2)"
+                          f"^(1/gamma) = {ratio:.3g}, beyond 'numerics.max_density_ratio' = "
+                          f"{n.max_density_ratio}; raise the sound speed")
+    dt = tm.dt if tm.dt > 0 else n.cfl * n.dx / c0
+    c0_from = ("'numerics.c0'" if n.c0 > 0 else
+               "'numerics.sound_speed_factor' x sqrt(2 'fluid.gravity' 'column.height')")
+    dt_from = ("'time.dt'" if tm.dt > 0 else
+               f"'numerics.cfl' x 'numerics.dx' / c0, with c0 = {c0:.3g} m/s from {c0_from}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ConfigError(f"the time step dt = {dt!r} s (from {dt_from}) must be finite and > 0")
+    steps = tm.t_end / dt
+    if not steps <= 2_000_000_000:
+        raise ConfigError(f"'time.t_end' = {tm.t_end} s needs {steps:.3g} steps of dt = {dt:.3g} s "
+                          f"(from {dt_from}); too many")
+    if math.ceil(steps - 1e-9) < 1:
+        raise ConfigError(f"'time.t_end' = {tm.t_end} s is shorter than one time step: dt = {dt:.3g} s "
+                          f"(from {dt_from})")
+    big = 1e30 if n.precision == "f32" else 1e300
+    for key, value, what in (("fluid.rho0", f.rho0 * c0 * c0 / f.gamma, "the Tait constant B = rho0 c0^2 / gamma"),
+                             ("fluid.rho0", f.rho0 * n.dx * n.dx, "the particle mass rho0 dx^2"),
+                             ("fluid.gravity", f.rho0 * f.gravity * c.height, "the pressure rho0 g y0")):
+        if not 1.0 / big < value < big:
+            raise ConfigError(f"'{key}': {what} = {value:.3g} is beyond what '{n.precision}' precision "
+                              "holds; give the scene in SI units")
 
 
 def _check_consistency(s: Scene) -> None:
@@ -421,10 +526,11 @@ def _check_consistency(s: Scene) -> None:
                           "with which the scheme was found stable")
     if n.max_density_ratio <= 1.0:
         raise ConfigError(f"'numerics.max_density_ratio' must be > 1, got {n.max_density_ratio}")
-    cells = (t.length + 2 * n.wall_layers * n.dx) * (t.height + n.wall_layers * n.dx) / n.dx ** 2
-    if cells > MAX_PARTICLES:
+    cells = (t.length / n.dx + 2 * n.wall_layers) * (t.height / n.dx + n.wall_layers)
+    if not cells <= MAX_PARTICLES:
         raise ConfigError(f"'numerics.dx' = {n.dx} m makes about {cells:.3g} lattice sites in the tank, "
                           f"more than {MAX_PARTICLES:.0e}; use a larger dx")
+    _check_numbers(s)
     d = s.derived()
     if s.time.dt > 0:
         limit = CFL_MAX * d.h / d.c0

@@ -125,6 +125,7 @@ class Params:
     gamma: float
     volume: float
     dt: float
+    wall_p_min: float
 
     @classmethod
     def from_scene(cls, scene: Scene) -> "Params":
@@ -132,7 +133,8 @@ class Params:
         return cls(h=d.h, support2=d.support ** 2, inv_h2=1.0 / d.h ** 2, norm=kernel_norm(d.h),
                    alpha=n.alpha, alpha_wall=n.alpha * n.alpha_wall_factor, c0=d.c0,
                    eps_h2=n.viscosity_epsilon * d.h ** 2, gravity=f.gravity, rho0=f.rho0,
-                   b=tait_b(f.rho0, d.c0, f.gamma), gamma=f.gamma, volume=d.particle_volume, dt=d.dt)
+                   b=tait_b(f.rho0, d.c0, f.gamma), gamma=f.gamma, volume=d.particle_volume, dt=d.dt,
+                   wall_p_min=0.0 if n.clamp_wall_pressure else -tait_b(f.rho0, d.c0, f.gamma))
 
 
 class Solver:
@@ -205,7 +207,7 @@ class Solver:
         s, q = self.s, self.prm
         walls.extrapolate_wall_pressure(s.x, s.rho, s.p, s.mass, s.kind, self.grid.start, *self._grid_args(),
                                         q.support2, q.inv_h2, q.norm, q.gravity, q.rho0, q.b, q.gamma,
-                                        q.volume)
+                                        q.volume, q.wall_p_min)
 
     def shepard(self) -> None:
         s, q = self.s, self.prm

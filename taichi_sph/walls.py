@@ -3,6 +3,13 @@
 Three layers of fixed particles with zero velocity. Each step their pressure is extrapolated
 from the fluid, eq. (7), and their density follows from the inverse of eq. (4). A wall
 particle keeps the volume dx^2, so its mass is rho_w dx^2.
+
+With ``numerics.clamp_wall_pressure`` (the default) a negative extrapolated wall pressure is
+set to zero. Eq. (7) carries the fluid's pressure up to wall particles above the free surface
+with the hydrostatic term, which makes them negative there; the dummy particles then pull the
+free surface up the wall (in a tank at rest the surface particles climb about 0.7 dx in 20 s)
+and suck the surge onto the wall. A free-surface model has no air and no cavitation, so the
+wall cannot hold water in tension; the clamp is the usual remedy (it is not in the paper).
 """
 
 import taichi as ti
@@ -17,7 +24,7 @@ nd = ti.types.ndarray()
 def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd,
                               x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
                               support2: float, inv_h2: float, norm: float, gravity: float,
-                              rho0: float, b: float, gamma: float, volume: float):
+                              rho0: float, b: float, gamma: float, volume: float, p_min: float):
     for i in range(x.shape[0]):
         if kind[i] == WALL:
             xi = x[i]
@@ -36,7 +43,7 @@ def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: 
                             sum_w += w
             pw = 0.0
             if sum_w > 0.0:
-                pw = sum_pw / sum_w
+                pw = ti.max(sum_pw / sum_w, p_min)
             p[i] = pw
             rho[i] = tait_density(pw, rho0, b, gamma)
             mass[i] = rho[i] * volume

@@ -1,0 +1,91 @@
+"""Stability at the extremes (issue 6), coarse and short. Each case either runs stably (no NaN,
+fluid stays in the tank, no particle lost, density and pressure bounded) or is refused up
+front with a clear message; never a silent explosion."""
+import numpy as np
+import pytest
+
+from taichi_sph.config import CFL_MAX, ConfigError, load_scene
+from taichi_sph.runfile import RunFile
+
+pytestmark = pytest.mark.slow
+
+DENSITY_WINDOW = 0.1      # |rho/rho0 - 1| stays below this (weakly compressible: ~1 % in the bulk)
+PRESSURE_BOUND = 60.0     # |P| = |p| / (rho g y0) of every particle stays below this (raw, unfiltered)
+
+
+def run_case(configs_dir, tmp_path, overrides, base="lobovsky_03.toml"):
+    from taichi_sph.simulate import run
+    scene = load_scene(configs_dir / base, ["output.frame_interval=0.05", "output.progress=false"] + overrides)
+    summary = run(scene, tmp_path / "run", progress=False)
+    return scene, summary
+
+
+def assert_stable(scene, summary):
+    assert summary.status == "finished"
+    p_scale = scene.fluid.rho0 * scene.fluid.gravity * scene.column.height
+    # "In the tank": no fluid particle centre reaches the first layer of dummy particles, whose
+    # centres sit dx/2 behind a wall's face. (The violent impact pushes one particle 0.29 dx past
+    # the face; the ordinary coarse dam break stays within 0.07 dx, see test_physics.py.)
+    tol = 0.5 * scene.numerics.dx
+    with RunFile(summary.run_file) as run:
+        assert run.n_frames >= 2
+        for k in range(run.n_frames):
+            f = run.frame(k)
+            x, rho, p = f["position"], f["density"], f["pressure"]
+            assert np.isfinite(x).all() and np.isfinite(rho).all() and np.isfinite(f["velocity"]).all()
+            assert x[:, 1].min() > -tol and x[:, 0].min() > -tol
+            if scene.has_right_wall:
+                assert x[:, 0].max() < scene.tank.length + tol
+            assert np.abs(rho / scene.fluid.rho0 - 1).max() < DENSITY_WINDOW, k
+            assert np.abs(p).max() / p_scale < PRESSURE_BOUND, k
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("very coarse: 10 particles across the column height",
+     ["numerics.dx=0.03", "time.t_end=0.7"]),
+    ("tall thin column A = 4",
+     ["column.width=0.15", "column.height=0.6", "tank.height=2.0", "numerics.dx=0.015", "time.t_end=0.75"]),
+    ("flat column A = 0.1",
+     ["column.width=1.2", "column.height=0.12", "numerics.dx=0.012", "time.t_end=0.45"]),
+    ("wall very close X = 0.2",
+     ["tank.length=0.66", "numerics.dx=0.015", "time.t_end=0.7"]),
+    ("wall very far X = 15",
+     ["tank.length=5.1", "numerics.dx=0.03", "time.t_end=1.6"]),
+    ("sound speed 5x the flow speed", ["numerics.sound_speed_factor=5", "numerics.dx=0.02", "time.t_end=0.7"]),
+    ("sound speed 20x the flow speed", ["numerics.sound_speed_factor=20", "numerics.dx=0.03", "time.t_end=0.7"]),
+    ("CFL 0.05", ["numerics.cfl=0.05", "numerics.dx=0.03", "time.t_end=0.7"]),
+    (f"CFL {CFL_MAX} (the documented limit)", [f"numerics.cfl={CFL_MAX}", "numerics.dx=0.015", "time.t_end=0.9"]),
+    ("violent impact: a 2:1 column on a near wall",
+     ["column.width=0.3", "column.height=0.6", "tank.length=0.45", "tank.height=3.0", "numerics.dx=0.015",
+      "time.t_end=0.8"]),
+])
+def test_extreme_case_runs_stably(ti_cpu, configs_dir, tmp_path, name, overrides):
+    scene, summary = run_case(configs_dir, tmp_path, overrides)
+    assert_stable(scene, summary)
+
+
+def test_cfl_above_the_limit_is_refused(configs_dir):
+    with pytest.raises(ConfigError, match="numerics.cfl"):
+        load_scene(configs_dir / "lobovsky_03.toml", [f"numerics.cfl={CFL_MAX + 0.05}"])
+
+
+def test_hydrostatic_tank_at_rest_for_20_seconds(ti_cpu, configs_dir, tmp_path):
+    """Long-time rest, 10 particles deep. Stated bounds over 20 s: every speed below 2 % of
+    sqrt(g H); the free surface within one dx of its start (measured: it rises 0.7 dx, the
+    slow swelling that the truncated kernel's one-sided pressure force gives the top rows);
+    the three sensors nearest the bed within 3 % of rho g (H - y) at the end."""
+    scene, summary = run_case(configs_dir, tmp_path, ["numerics.dx=0.05", "time.t_end=20.0",
+                                                       "output.frame_interval=2.0"], base="hydrostatic.toml")
+    assert_stable(scene, summary)
+    H, g = scene.column.height, scene.fluid.gravity
+    with RunFile(summary.run_file) as run:
+        first, last = run.frame(0), run.frame(-1)
+        s = run.sensors()
+    assert np.linalg.norm(last["velocity"], axis=1).max() < 0.02 * np.sqrt(g * H)
+    assert abs(last["position"][:, 1].max() - first["position"][:, 1].max()) < scene.numerics.dx
+    late = s.time > 18.0
+    y = s.position[:, 1]
+    exact = scene.fluid.rho0 * g * (H - y)
+    bed = np.argsort(y)[:3]
+    err = np.abs(s.pressure[late].mean(axis=0)[bed] / exact[bed] - 1)
+    assert err.max() < 0.03, err
