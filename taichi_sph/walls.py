@@ -4,12 +4,13 @@ Three layers of fixed particles with zero velocity. Each step their pressure is 
 from the fluid, eq. (7), and their density follows from the inverse of eq. (4). A wall
 particle keeps the volume dx^2, so its mass is rho_w dx^2.
 
-With ``numerics.clamp_wall_pressure`` (the default) a negative extrapolated wall pressure is
-set to zero. Eq. (7) carries the fluid's pressure up to wall particles above the free surface
-with the hydrostatic term, which makes them negative there; the dummy particles then pull the
-free surface up the wall (in a tank at rest the surface particles climb about 0.7 dx in 20 s)
-and suck the surge onto the wall. A free-surface model has no air and no cavitation, so the
-wall cannot hold water in tension; the clamp is the usual remedy (it is not in the paper).
+With ``numerics.clamp_wall_pressure`` a negative extrapolated wall pressure is set to zero
+(not in the paper, so off by default). Eq. (7) carries the fluid's pressure up to wall
+particles above the free surface with the hydrostatic term, which makes them negative there,
+and a free-surface model has no air to hold water in tension at a wall. Measured at dx = 8 mm
+in lobovsky_03, the clamp changes the filtered impact peaks P1-P4 by less than the resolution
+does (P1 4.59 with, 5.04 without, tau_T = 0.02) and does not change the slow swelling of a
+tank at rest, so the paper's unclamped form stays the default.
 """
 
 import taichi as ti
