@@ -617,6 +617,17 @@ def dump_toml(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def same_scene(config_toml: str, scene: "Scene") -> bool:
+    """True when a stored resolved scene (a run file's ``config_toml``) describes ``scene``.
+
+    The text is parsed with today's defaults, so a key added to defaults.toml after the run
+    was made counts as its default rather than as a difference."""
+    try:
+        return loads_scene(config_toml, default_name=scene.name).to_dict() == scene.to_dict()
+    except ConfigError:
+        return False
+
+
 def scene_fields() -> list[str]:
     """Dotted names of every scalar scene key (for documentation and fuzzing)."""
     out = []
