@@ -3,7 +3,7 @@
 Nothing here needs Taichi, a GPU or a display: matplotlib is used through its Agg canvas
 only (``matplotlib.figure.Figure``; pyplot is never imported), so the commands run on a
 head-less server and inside a notebook alike. A run file can be rendered while the solver is
-still writing it (the reader opens it in SWMR mode).
+still writing it (the complete frames so far).
 
 Frames
 ------
@@ -38,16 +38,21 @@ bar shows an arrow), with 0 as the lower end for P and V and the smallest 0.1th 
 for the density.
 
 Each frame is rasterised straight into an RGB array (each particle a disc whose diameter is
-the particle spacing dx at the frame's zoom, higher values drawn on top) and blitted into one
-reused matplotlib figure that holds the axes, the colour bar and the time label; ``--workers
-N`` spreads the frames over N processes, each opening the run file itself.
-``tools/bench_render.py`` measures the frames per second.
+the particle spacing dx at the frame's zoom, at least 2 x 2 pixels, higher values drawn on
+top; ``--dot-scale`` changes the diameter) and pasted into the picture of one figure drawn
+once with the axes, the colour bar and the labels; only the time label is drawn per frame.
+``--cmap`` picks the colour map (default ``jet``). ``--workers N`` spreads the frames over N
+processes, each opening the run file itself. ``tools/bench_render.py`` measures the speed:
+about 50 ms of CPU per 1280 x 720 frame of 25 000 particles (raster ~12, compositing ~5,
+PNG encoding ~25), i.e. about 20 frames/s per free core.
 
 Report figures
 --------------
 ``--figure force`` (Fig. 7: Phi(T) of each sensor array), ``--figure wallmap`` (Fig. 14: the
 filtered P(T, Y) on the downstream wall's sensor array) and ``--figure sensors`` (Figs. 5-6:
-P(T) of the point sensors) write ``DIR/force.png``, ``DIR/wallmap.png``, ``DIR/sensors.png``.
+P(T) of the point sensors) write ``DIR/force.png``, ``DIR/wallmap.png``, ``DIR/sensors.png``;
+the signals are filtered with eq. (15) by :func:`taichi_sph.post.load_results`, with
+``--tau`` seconds (default ``post.DEFAULT_TAU_T`` in units of T, stated in each title).
 The library functions :func:`figure_force`, :func:`figure_wallmap` and
 :func:`figure_sensors` return the matplotlib ``Figure``; :func:`figure_sensors` takes
 experimental curves to overlay (``experiment={"P1": (T, P), ...}``), and
