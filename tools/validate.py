@@ -1,0 +1,14 @@
+"""The validation report: ``python tools/validate.py [--quick] [--arch ARCH] [--runs DIR] [--out DIR]``.
+
+A thin wrapper of :mod:`taichi_sph.validate` (also ``python -m taichi_sph.validate``), so that
+the command works from a checkout without installing the package.
+"""
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from taichi_sph.validate import main  # noqa: E402
+
+if __name__ == "__main__":
+    sys.exit(main())
