@@ -7,6 +7,9 @@ root attributes
     column_width, column_height, wall_x, n_fluid, n_wall, arch, precision,
     taichi_version, steps, wall_time_s, t_end, dt, status ("running", "finished",
     "interrupted", "unstable"), and anything else the writer is given.
+Every series below has n (or k) complete rows, n = /sensors/count (k = /frames/count); a
+file whose run did not end (killed or interrupted) may hold more, preallocated, rows, which
+the reader ignores.
 /sensors/time      (n,)    s      time of each sample
 /sensors/step      (n,)    -      integration step of each sample
 /sensors/pressure  (n, m)  Pa     raw (unfiltered) gauge pressure of each sensor, eq. (14)
@@ -22,10 +25,30 @@ root attributes
 /frames/pressure   (k, n_fluid)    Pa
 /frames/density    (k, n_fluid)    kg/m^3
 /walls/position    (n_wall, 2) m   written once
+/sensors/count     ()      -      the number of complete samples (format 2)
+/frames/count      ()      -      the number of complete frames (format 2)
 
-The writer keeps the file in single-writer/multiple-reader (SWMR) mode while the run
-goes on, so the file stays consistent if the process dies between flushes and can be
-read while it is being written. Reading needs numpy and h5py only.
+Crash safety. A run file must survive a SIGKILL at any moment, and stay readable (also by
+plain ``h5py.File(path)``) while the run goes on. HDF5's SWMR mode does not give that: a
+killed SWMR writer leaves the superblock marked "open for writing", and neither a plain
+reader nor ``--resume`` can open the file again without ``h5clear``. So the writer never
+changes the file's structure while a run goes on:
+
+* ``RunWriter.create`` builds the whole file under a temporary name with every dataset
+  already allocated to the run's planned length (``sample_capacity``, ``frame_capacity``;
+  no fill, so unused space costs no disk blocks) and renames it into place;
+* appending writes raw data only: first the rows, then a flush, then the new count into
+  ``/sensors/count`` or ``/frames/count`` (8 bytes) and a flush again. No HDF5 metadata is
+  touched, so the file on disk is consistent at every instant, and every row below the
+  count is complete;
+* readers take the count as the length; rows past it are preallocated space;
+* ``close`` (a run that ended normally) trims the datasets to the counts, so a finished file
+  has exactly the lengths it holds. A writer given no capacities (synthetic files) grows the
+  datasets as it goes, which is not crash-safe but needs no planning.
+
+The writer opens the file without HDF5's file locking, so it can be read while it is being
+written; ``taichi_sph.simulate`` holds its own lock on the output directory. Reading needs
+numpy and h5py only. Format 1 files (no counts; written in SWMR mode) are still read.
 """
 from __future__ import annotations
 
@@ -36,13 +59,27 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 SENSOR_CHUNK = 256  # samples per HDF5 chunk of the sensor series
 STR = h5py.string_dtype("utf-8")
+SENSOR_SERIES = ("time", "step", "pressure")
+FRAME_SERIES = ("time", "step", "position", "velocity", "pressure", "density")
+REQUIRED = ("sensors/time", "sensors/step", "sensors/pressure", "sensors/names", "sensors/position",
+            "sensors/area", "sensors/group", "sensors/wall", "frames/time", "frames/step",
+            "frames/position", "frames/velocity", "frames/pressure", "frames/density", "walls/position")
 
 
 class RunFileError(Exception):
     """The file is not a readable taichi_sph run file (missing, foreign, truncated, too new)."""
+
+
+def _preallocated():
+    """A dataset creation property list that allocates all chunks at creation, unfilled."""
+    dcpl = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    dcpl.set_alloc_time(h5py.h5d.ALLOC_TIME_EARLY)
+    dcpl.set_fill_time(h5py.h5d.FILL_TIME_NEVER)
+    return dcpl
 
 
 # ----------------------------------------------------------------------------- writing
@@ -50,57 +87,96 @@ class RunWriter:
     """Append-only writer of one run file.
 
     ``RunWriter.create`` starts a new file; ``RunWriter.append`` reopens one (resume).
-    Sensor samples and frames are appended in blocks; every ``append_*`` call ends with a
-    flush, so what was appended survives a crash.
+    Sensor samples and frames are appended in blocks; every ``append_*`` call ends with the
+    new count flushed, so what was appended survives a crash.
     """
 
     def __init__(self, f: h5py.File):
         self._f = f
+        self._n = {"sensors": int(f["sensors/count"][()]), "frames": int(f["frames/count"][()])}
 
     @classmethod
     def create(cls, path, attrs: dict, sensors: dict, wall_position: np.ndarray,
-               n_fluid: int, frame_dtype=np.float32) -> "RunWriter":
-        """``sensors`` holds the arrays names, position, area, group, wall (one entry each)."""
+               n_fluid: int, frame_dtype=np.float32, *, sample_capacity: int | None = None,
+               frame_capacity: int | None = None) -> "RunWriter":
+        """``sensors`` holds the arrays names, position, area, group, wall (one entry each).
+
+        ``sample_capacity`` and ``frame_capacity``: the planned numbers of sensor samples and
+        frames, allocated now (see the module docstring); None starts empty and grows."""
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".part")
-        f = h5py.File(tmp, "w", libver="latest")
-        f.attrs["format_version"] = FORMAT_VERSION
-        f.attrs["status"] = "running"
-        for key, value in attrs.items():
-            f.attrs[key] = value
-        m = len(sensors["names"])
-        g = f.create_group("sensors")
-        g.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(SENSOR_CHUNK,), dtype="f8")
-        g.create_dataset("step", shape=(0,), maxshape=(None,), chunks=(SENSOR_CHUNK,), dtype="i8")
-        g.create_dataset("pressure", shape=(0, m), maxshape=(None, m),
-                         chunks=(SENSOR_CHUNK, max(m, 1)), dtype="f4")
-        g.create_dataset("names", data=np.asarray(sensors["names"], dtype=object), dtype=STR)
-        g.create_dataset("position", data=np.asarray(sensors["position"], dtype="f8").reshape(m, 2))
-        g.create_dataset("area", data=np.asarray(sensors["area"], dtype="f8").reshape(m))
-        g.create_dataset("group", data=np.asarray(sensors["group"], dtype=object), dtype=STR)
-        g.create_dataset("wall", data=np.asarray(sensors["wall"], dtype=object), dtype=STR)
-        fr = f.create_group("frames")
-        n = int(n_fluid)
-        fr.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(64,), dtype="f8")
-        fr.create_dataset("step", shape=(0,), maxshape=(None,), chunks=(64,), dtype="i8")
-        for name, tail in (("position", (2,)), ("velocity", (2,)), ("pressure", ()), ("density", ())):
-            fr.create_dataset(name, shape=(0, n) + tail, maxshape=(None, n) + tail,
-                              chunks=(1, n) + tail, dtype=frame_dtype)
-        w = f.create_group("walls")
-        w.create_dataset("position", data=np.asarray(wall_position, dtype="f8").reshape(-1, 2))
-        f.flush()
-        f.close()
+        f = h5py.File(tmp, "w", locking=False)
+        try:
+            f.attrs["format_version"] = FORMAT_VERSION
+            f.attrs["status"] = "running"
+            for key, value in attrs.items():
+                f.attrs[key] = value
+            m = len(sensors["names"])
+            ns = max(int(sample_capacity or 0), 0)
+            nf = max(int(frame_capacity or 0), 0)
+            def series(g, name, rows, tail, chunk, dtype, prealloc):
+                kw = {"dcpl": _preallocated()} if prealloc else {}
+                g.create_dataset(name, shape=(rows,) + tail, maxshape=(None,) + tail,
+                                 chunks=(chunk,) + tuple(max(t, 1) for t in tail), dtype=dtype, **kw)
+
+            g = f.create_group("sensors")
+            chunk = max(1, min(SENSOR_CHUNK, ns)) if sample_capacity is not None else SENSOR_CHUNK
+            series(g, "time", ns, (), chunk, "f8", sample_capacity is not None)
+            series(g, "step", ns, (), chunk, "i8", sample_capacity is not None)
+            series(g, "pressure", ns, (m,), chunk, "f4", sample_capacity is not None)
+            g.create_dataset("count", data=np.int64(0))
+            g.create_dataset("names", data=np.asarray(sensors["names"], dtype=object), dtype=STR)
+            g.create_dataset("position", data=np.asarray(sensors["position"], dtype="f8").reshape(m, 2))
+            g.create_dataset("area", data=np.asarray(sensors["area"], dtype="f8").reshape(m))
+            g.create_dataset("group", data=np.asarray(sensors["group"], dtype=object), dtype=STR)
+            g.create_dataset("wall", data=np.asarray(sensors["wall"], dtype=object), dtype=STR)
+            fr = f.create_group("frames")
+            n = int(n_fluid)
+            pf = frame_capacity is not None
+            series(fr, "time", nf, (), 64, "f8", pf)
+            series(fr, "step", nf, (), 64, "i8", pf)
+            for name, tail in (("position", (2,)), ("velocity", (2,)), ("pressure", ()), ("density", ())):
+                series(fr, name, nf, (n,) + tail, 1, frame_dtype, pf)
+            fr.create_dataset("count", data=np.int64(0))
+            w = f.create_group("walls")
+            w.create_dataset("position", data=np.asarray(wall_position, dtype="f8").reshape(-1, 2))
+            f.flush()
+        finally:
+            f.close()
         os.replace(tmp, path)  # the file appears under its name only once it is complete
         return cls.append(path)
 
     @classmethod
     def append(cls, path) -> "RunWriter":
-        f = h5py.File(path, "r+", libver="latest")
-        if int(f.attrs.get("format_version", -1)) != FORMAT_VERSION:
+        path = Path(path)
+        try:
+            f = h5py.File(path, "r+", locking=False)
+        except OSError as exc:
+            raise RunFileError(f"{path}: cannot reopen the run file for writing ({exc})") from None
+        version = _version(f)
+        if version != FORMAT_VERSION or "sensors/count" not in f or "frames/count" not in f:
             f.close()
-            raise RunFileError(f"{path}: cannot append to a run file of another format version")
-        f.swmr_mode = True
+            raise RunFileError(f"{path}: cannot append to a run file of format version {version} "
+                               f"(this taichi_sph writes version {FORMAT_VERSION})")
         return cls(f)
+
+    # ----------------------------------------------------------------- appending
+    def _reserve(self, group: str, names, n_end: int) -> None:
+        """Make room for rows up to ``n_end`` (only a writer without capacity, or a run
+        that outgrows its plan, changes the file's structure here)."""
+        g = self._f[group]
+        rows = g[names[0]].shape[0]
+        if n_end <= rows:
+            return
+        new = max(n_end, 2 * rows, 16)
+        for name in names:
+            g[name].resize(new, axis=0)
+
+    def _commit(self, group: str, n: int) -> None:
+        self._f.flush()                       # the rows reach the file first ...
+        self._f[group]["count"][()] = np.int64(n)
+        self._f.flush()                       # ... then the count that makes them visible
+        self._n[group] = n
 
     def append_sensors(self, time, step, pressure) -> None:
         time = np.asarray(time, dtype="f8")
@@ -108,48 +184,83 @@ class RunWriter:
         if k == 0:
             return
         g = self._f["sensors"]
-        n0 = g["time"].shape[0]
-        # The pressure goes first and the time last: a reader takes the time length as the
-        # number of complete samples.
+        n0 = self._n["sensors"]
+        self._reserve("sensors", SENSOR_SERIES, n0 + k)
         for name, data in (("pressure", pressure), ("step", step), ("time", time)):
-            ds = g[name]
-            ds.resize(n0 + k, axis=0)
-            ds[n0:] = data
-            ds.flush()
-        self._f.flush()
+            g[name][n0:n0 + k] = data
+        self._commit("sensors", n0 + k)
 
     def append_frame(self, time: float, step: int, position, velocity, pressure, density) -> None:
         fr = self._f["frames"]
-        k = fr["time"].shape[0]
+        k = self._n["frames"]
+        self._reserve("frames", FRAME_SERIES, k + 1)
         for name, data in (("position", position), ("velocity", velocity),
                            ("pressure", pressure), ("density", density),
                            ("step", step), ("time", time)):
-            ds = fr[name]
-            ds.resize(k + 1, axis=0)
-            ds[k] = data
-            ds.flush()
-        self._f.flush()
+            fr[name][k] = data
+        self._commit("frames", k + 1)
 
     def truncate(self, n_samples: int, n_frames: int) -> None:
-        """Drop samples and frames past the given counts (used when a run resumes)."""
+        """Forget samples and frames past the given counts (a resumed run rewrites them).
+
+        Only the counts change; the rows stay allocated."""
         for group, n in (("sensors", n_samples), ("frames", n_frames)):
-            for ds in self._f[group].values():
-                if ds.maxshape[0] is None and ds.shape[0] > n:
-                    ds.resize(n, axis=0)
-        self._f.flush()
+            if n > self._n[group]:
+                raise RunFileError(f"{self._f.filename}: holds {self._n[group]} {group} rows, "
+                                   f"fewer than the {n} expected")
+            if n < self._n[group]:
+                self._commit(group, n)
 
     def counts(self) -> tuple[int, int]:
-        return self._f["sensors/time"].shape[0], self._f["frames/time"].shape[0]
+        return self._n["sensors"], self._n["frames"]
+
+    def frame_steps(self) -> np.ndarray:
+        return self._f["frames/step"][: self._n["frames"]]
+
+    def sensor_steps(self) -> np.ndarray:
+        return self._f["sensors/step"][: self._n["sensors"]]
+
+    @property
+    def path(self) -> Path:
+        return Path(self._f.filename)
 
     def set_attrs(self, **attrs) -> None:
         for key, value in attrs.items():
             self._f.attrs[key] = value
         self._f.flush()
 
-    def close(self) -> None:
-        if self._f.id.valid:
-            self._f.flush()
-            self._f.close()
+    def fsync(self) -> None:
+        """Flush and force the file to the disk (before a checkpoint refers to its counts)."""
+        self._f.flush()
+        try:
+            os.fsync(self._f.id.get_vfd_handle())
+        except (OSError, TypeError, ValueError):
+            pass
+
+    def close(self, trim: bool = True) -> None:
+        """Close; with ``trim`` cut the datasets to the counts (a run that ended). A run that
+        will be resumed keeps its allocation (``trim=False``)."""
+        if not self._f.id.valid:
+            return
+        if trim:
+            for group, names in (("sensors", SENSOR_SERIES), ("frames", FRAME_SERIES)):
+                n = self._n[group]
+                for name in names:
+                    ds = self._f[group][name]
+                    if ds.shape[0] != n:
+                        ds.resize(n, axis=0)
+        self._f.flush()
+        self._f.close()
+
+
+def _version(f: h5py.File):
+    v = f.attrs.get("format_version")
+    if v is None:
+        return None
+    try:
+        return int(np.asarray(v).item())
+    except (TypeError, ValueError, OverflowError):
+        return None
 
 
 # ----------------------------------------------------------------------------- reading
@@ -182,6 +293,9 @@ class Sensors:
 class RunFile:
     """Read access to a run file; frames are read lazily, one at a time.
 
+    Every problem with the file (missing, not HDF5, truncated, not a run file, written by a
+    newer taichi_sph, damaged datasets) is a :class:`RunFileError` with the path in it.
+
     >>> with RunFile("runs/lobovsky_03/run.h5") as run:
     ...     s = run.sensors()
     ...     x = run.frame(10)["position"]
@@ -191,18 +305,71 @@ class RunFile:
         self.path = Path(path)
         if not self.path.exists():
             raise RunFileError(f"{self.path}: no such file")
+        if self.path.is_dir():
+            raise RunFileError(f"{self.path}: a directory, not a run file")
+        self._f = self._open()
         try:
-            self._f = h5py.File(self.path, "r", libver="latest", swmr=True)
+            self._validate()
+        except BaseException:
+            self._f.close()
+            raise
+
+    def _open(self) -> h5py.File:
+        try:
+            return h5py.File(self.path, "r")
         except OSError as exc:
-            raise RunFileError(f"{self.path}: not an HDF5 file or truncated ({exc})") from None
-        version = self._f.attrs.get("format_version")
-        if version is None or "sensors" not in self._f:
-            self._f.close()
+            first = exc
+        # a format-1 file whose SWMR writer was killed opens only in SWMR mode
+        try:
+            return h5py.File(self.path, "r", libver="latest", swmr=True)
+        except OSError:
+            pass
+        raise RunFileError(f"{self.path}: not an HDF5 file, or a truncated or damaged one ({first})") from None
+
+    def _validate(self) -> None:
+        f = self._f
+        try:
+            has_version = "format_version" in f.attrs
+            missing = [name for name in REQUIRED if name not in f]
+        except (OSError, KeyError, RuntimeError) as exc:
+            raise RunFileError(f"{self.path}: damaged run file ({exc})") from None
+        if not has_version or len(missing) == len(REQUIRED):
             raise RunFileError(f"{self.path}: an HDF5 file, but not a taichi_sph run file")
-        if int(version) > FORMAT_VERSION:
-            self._f.close()
-            raise RunFileError(f"{self.path}: run-file format version {int(version)} is newer than "
+        version = _version(f)
+        if version is None:
+            raise RunFileError(f"{self.path}: unreadable run-file format version "
+                               f"{f.attrs.get('format_version')!r}")
+        if version > FORMAT_VERSION:
+            raise RunFileError(f"{self.path}: run-file format version {version} is newer than "
                                f"this taichi_sph reads ({FORMAT_VERSION}); upgrade taichi_sph")
+        if version not in READABLE_VERSIONS:
+            raise RunFileError(f"{self.path}: unknown run-file format version {version}")
+        if missing:
+            raise RunFileError(f"{self.path}: not a complete run file; it lacks {', '.join(missing)}")
+        self.version = version
+        try:
+            self._n_samples = self._count("sensors", SENSOR_SERIES)
+            self._n_frames = self._count("frames", FRAME_SERIES)
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+            raise RunFileError(f"{self.path}: damaged run file ({exc})") from None
+
+    def _count(self, group: str, names) -> int:
+        """Complete rows: the recorded count (format 2), never more than every series holds."""
+        g = self._f[group]
+        rows = min(int(g[name].shape[0]) for name in names)
+        if self.version >= 2 and "count" in g:
+            n = int(g["count"][()])
+            if n < 0:
+                raise ValueError(f"negative {group}/count {n}")
+            return min(n, rows)
+        return rows
+
+    def _read(self, what: str, fn):
+        try:
+            return fn()
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+            raise RunFileError(f"{self.path}: cannot read {what}; the run file is damaged or "
+                               f"truncated ({exc})") from None
 
     # context manager
     def __enter__(self):
@@ -217,33 +384,46 @@ class RunFile:
 
     @property
     def attrs(self) -> dict:
-        out = {}
-        for k, v in self._f.attrs.items():
-            out[k] = v.decode() if isinstance(v, bytes) else (v.item() if isinstance(v, np.generic) else v)
-        return out
+        def read():
+            out = {}
+            for k, v in self._f.attrs.items():
+                out[k] = v.decode() if isinstance(v, bytes) else (v.item() if isinstance(v, np.generic) else v)
+            return out
+        return self._read("the attributes", read)
 
     @property
     def config_toml(self) -> str:
         return str(self.attrs.get("config_toml", ""))
 
+    @property
+    def n_samples(self) -> int:
+        return self._n_samples
+
     def sensors(self) -> Sensors:
         g = self._f["sensors"]
-        n = g["time"].shape[0]  # written last: the count of complete samples
+        n = self._n_samples
 
         def strings(name):
             return [s.decode() if isinstance(s, bytes) else str(s) for s in g[name][()]]
 
-        return Sensors(time=g["time"][:n], step=g["step"][:n], pressure=g["pressure"][:n],
-                       names=strings("names"), position=g["position"][()], area=g["area"][()],
-                       group=strings("group"), wall=strings("wall"))
+        return self._read("the sensors", lambda: Sensors(
+            time=g["time"][:n], step=g["step"][:n], pressure=g["pressure"][:n],
+            names=strings("names"), position=g["position"][()], area=g["area"][()],
+            group=strings("group"), wall=strings("wall")))
 
     @property
     def n_frames(self) -> int:
+        return self._n_frames
+
+    @property
+    def frame_rows(self) -> int:
+        """Rows allocated in the frame datasets (>= n_frames; more in a file whose run did
+        not end, e.g. one killed or interrupted). XDMF hyperslabs need this full length."""
         return int(self._f["frames/time"].shape[0])
 
     @property
     def frame_times(self) -> np.ndarray:
-        return self._f["frames/time"][: self.n_frames]
+        return self._read("the frame times", lambda: self._f["frames/time"][: self.n_frames])
 
     def frame(self, k: int) -> dict[str, np.ndarray]:
         """Frame ``k`` (negative counts from the end) as a dict of numpy arrays."""
@@ -254,9 +434,10 @@ class RunFile:
             raise IndexError(f"frame {k} out of range: the run has {n} frames")
         k %= n
         fr = self._f["frames"]
-        return {"time": float(fr["time"][k]), "step": int(fr["step"][k]),
-                "position": fr["position"][k], "velocity": fr["velocity"][k],
-                "pressure": fr["pressure"][k], "density": fr["density"][k]}
+        return self._read(f"frame {k}", lambda: {
+            "time": float(fr["time"][k]), "step": int(fr["step"][k]),
+            "position": fr["position"][k], "velocity": fr["velocity"][k],
+            "pressure": fr["pressure"][k], "density": fr["density"][k]})
 
     def wall_position(self) -> np.ndarray:
-        return self._f["walls/position"][()]
+        return self._read("the wall positions", lambda: self._f["walls/position"][()])
