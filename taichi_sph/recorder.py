@@ -5,11 +5,15 @@ goes to the run file in blocks of ``output.flush_samples``. Frames are written e
 ``output.frame_interval`` seconds of simulated time. A checkpoint holds everything needed to
 continue (the particle state in its cell order, including the leapfrog half-step values, the
 step, which fixes time and the Shepard phase, and the recorder's position); it is written
-beside its final name and renamed, so a crash never leaves half a checkpoint.
+beside its final name, forced to the disk and renamed, so a crash never leaves half a
+checkpoint, and the run file is forced to the disk before it, so a checkpoint never refers to
+samples the run file might not hold.
 """
 from __future__ import annotations
 
+import math
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +21,46 @@ import numpy as np
 from .runfile import RunWriter
 
 CHECKPOINT_NAME = "checkpoint.npz"
+CHECKPOINT_VERSION = 1
+CHECKPOINT_SCALARS = ("step_count", "n_samples", "n_frames", "next_frame", "wall_time", "config_toml")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read or does not fit the run."""
+
+
+def frame_due(step: int, next_frame: int, frame_interval: float, dt: float) -> bool:
+    """Is frame ``next_frame`` due at ``step``? (The one rule; ``planned_frames`` replays it.)"""
+    return step * dt >= next_frame * frame_interval - 0.5 * dt
+
+
+def planned_frames(n_steps: int, frame_interval: float, dt: float, limit: int = 10_000_000) -> int:
+    """How many frames a run of ``n_steps`` writes: one check before every step and one at
+    the end, at most one frame per check. Beyond ``limit`` frames, an estimate."""
+    if frame_interval <= 0 or n_steps < 0:
+        return 0
+    estimate = int(n_steps * dt / frame_interval) + 2
+    if estimate > limit:
+        return estimate
+    k, s = 0, 0
+    while s <= n_steps:
+        if frame_due(s, k, frame_interval, dt):
+            k += 1
+            s += 1
+            continue
+        thr = k * frame_interval - 0.5 * dt          # jump to the first step where frame k is due
+        s_new = max(s + 1, int(math.ceil(thr / dt)) - 1)
+        while not frame_due(s_new, k, frame_interval, dt):
+            s_new += 1
+        s = s_new
+    return k
+
+
+def planned_samples(n_steps: int, interval: int, n_sensors: int) -> int:
+    """Sensor samples of a run: steps 0, interval, 2 interval, ... below n_steps."""
+    if n_sensors == 0 or n_steps <= 0:
+        return 0
+    return (n_steps - 1) // interval + 1
 
 
 class Recorder:
@@ -32,6 +76,7 @@ class Recorder:
         self.slot_steps: list[int] = []
         self.next_frame = 0               # index of the next frame to write
         self.n_samples, self.n_frames = writer.counts()
+        self.run_id = ""
 
     # ----------------------------------------------------------------- per step
     def sensor_slot(self) -> int:
@@ -49,11 +94,14 @@ class Recorder:
     def frame_due(self) -> bool:
         if self.frame_interval <= 0:
             return False
-        return self.solver.time >= self.next_frame * self.frame_interval - 0.5 * self.solver.prm.dt
+        return frame_due(self.solver.step_count, self.next_frame, self.frame_interval, self.solver.prm.dt)
 
-    def write_frame(self, arrays: dict | None = None) -> None:
+    def write_frame(self, arrays: dict | None = None, step: int | None = None) -> None:
+        """Write the solver's state as the next frame, or ``arrays`` (fluid arrays in id
+        order) taken at ``step``."""
         a = arrays if arrays is not None else self.solver.fluid_arrays()
-        self.writer.append_frame(self.solver.time, self.solver.step_count, a["position"], a["velocity"],
+        step = self.solver.step_count if step is None else int(step)
+        self.writer.append_frame(step * self.solver.prm.dt, step, a["position"], a["velocity"],
                                  a["pressure"], a["density"])
         self.n_frames += 1
         self.next_frame += 1
@@ -68,26 +116,74 @@ class Recorder:
         self.slot = 0
         self.slot_steps = []
 
+    def keep_until(self, step: int) -> tuple[int, int]:
+        """Forget the samples and frames recorded after ``step`` (a run that went unstable
+        keeps only what its last good check vouches for); returns the counts kept."""
+        self.flush_sensors()
+        s_steps = self.writer.sensor_steps()
+        f_steps = self.writer.frame_steps()
+        n_s = int(np.searchsorted(s_steps, step, side="right"))
+        n_f = int(np.searchsorted(f_steps, step, side="right"))
+        self.writer.truncate(n_s, n_f)
+        self.n_samples, self.n_frames = n_s, n_f
+        return n_s, n_f
+
     # ----------------------------------------------------------------- checkpoints
     def checkpoint(self, wall_time: float) -> Path:
-        """Flush the sensors, then write the full state atomically."""
+        """Flush the sensors, force the run file to the disk, then write the full state
+        atomically."""
         self.flush_sensors()
+        self.writer.fsync()
         path = self.out_dir / CHECKPOINT_NAME
         tmp = self.out_dir / (CHECKPOINT_NAME + ".part")
         state = self.solver.state_numpy()
         with open(tmp, "wb") as fh:
-            np.savez(fh, step_count=self.solver.step_count, n_samples=self.n_samples,
-                     n_frames=self.n_frames, next_frame=self.next_frame, wall_time=wall_time,
-                     config_toml=self.solver.scene.to_toml(), **state)
+            np.savez(fh, checkpoint_version=CHECKPOINT_VERSION, step_count=self.solver.step_count,
+                     n_samples=self.n_samples, n_frames=self.n_frames, next_frame=self.next_frame,
+                     wall_time=wall_time, config_toml=self.solver.scene.to_toml(), run_id=self.run_id,
+                     **state)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+        _fsync_dir(self.out_dir)
         return path
 
 
-def read_checkpoint(out_dir: Path) -> dict | None:
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def read_checkpoint(out_dir: Path, state_fields=(), n: int | None = None) -> dict | None:
+    """The checkpoint in ``out_dir`` as a dict of numpy values, or None when there is none.
+
+    Raises :class:`CheckpointError` for a file that is damaged or lacks what a resume needs
+    (``state_fields``, each of length ``n`` when given)."""
     path = Path(out_dir) / CHECKPOINT_NAME
     if not path.exists():
         return None
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            ck = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise CheckpointError(f"{path} is damaged ({exc})") from None
+    missing = [k for k in CHECKPOINT_SCALARS + tuple(state_fields) if k not in ck]
+    if missing:
+        raise CheckpointError(f"{path} lacks {', '.join(missing)}")
+    version = int(ck.get("checkpoint_version", 1))
+    if version > CHECKPOINT_VERSION:
+        raise CheckpointError(f"{path} has checkpoint version {version}, newer than this "
+                              f"taichi_sph reads ({CHECKPOINT_VERSION})")
+    if n is not None:
+        bad = [k for k in state_fields if len(ck[k]) != n]
+        if bad:
+            raise CheckpointError(f"{path} holds {len(ck[bad[0]])} particles, the scene has {n}")
+    return ck
