@@ -1,0 +1,453 @@
+"""Nothing lost, nothing silent (issue 7): resume, signals, SIGKILL, refusals, blow-ups, bad files.
+
+One coarse scene (lobovsky_03 at dx = 0.02 m to t = 0.2 s: 450 fluid particles, ~970 steps)
+is run once straight through in this process (the reference); every other run is compared
+with it bit for bit, which the CPU backend guarantees (see ``taichi_sph.simulate``).
+Subprocesses are used where the promise is about a real process (signals, SIGKILL, the CLI).
+"""
+from __future__ import annotations
+
+import errno
+import os
+import random
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from taichi_sph import simulate
+from taichi_sph.config import ConfigError, load_scene
+from taichi_sph.runfile import RunFile, RunFileError
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = "configs/lobovsky_03.toml"
+SETS = ["numerics.dx=0.02", "time.t_end=0.2", "output.flush_samples=8", "output.frame_interval=0.01",
+        "output.checkpoint_interval=0.3", "output.progress=false"]
+ENV = {**os.environ, "TI_SKIP_VERSION_CHECK": "ON", "PYTHONUNBUFFERED": "1"}
+
+
+def scene(extra=()):
+    return load_scene(REPO / CONFIG, SETS + list(extra))
+
+
+def cli(out, *extra, sets=SETS):
+    args = [sys.executable, "-m", "taichi_sph.simulate", CONFIG, "--out", str(out), "--no-progress"]
+    for s in sets:
+        args += ["--set", s]
+    return args + list(extra)
+
+
+def contents(run_path: Path) -> dict:
+    """Everything a run recorded, as numpy arrays (through the reader)."""
+    with RunFile(run_path) as rf:
+        s = rf.sensors()
+        frames = [rf.frame(k) for k in range(rf.n_frames)]
+    return {"time": s.time, "step": s.step, "pressure": s.pressure,
+            "frame_step": np.array([f["step"] for f in frames], dtype=np.int64),
+            "position": np.array([f["position"] for f in frames]),
+            "velocity": np.array([f["velocity"] for f in frames]),
+            "density": np.array([f["density"] for f in frames])}
+
+
+def assert_prefix(got: dict, ref: dict, n_samples: int | None = None, n_frames: int | None = None):
+    """``got`` holds the first samples and frames of ``ref``, bit for bit."""
+    ns = len(got["time"]) if n_samples is None else n_samples
+    nf = len(got["frame_step"]) if n_frames is None else n_frames
+    assert len(got["time"]) == len(got["step"]) == len(got["pressure"]) == ns
+    for k in ("time", "step", "pressure"):
+        assert np.array_equal(got[k], ref[k][:ns]), k
+    for k in ("frame_step", "position", "velocity", "density"):
+        assert len(got[k]) == nf
+        assert np.array_equal(got[k], ref[k][:nf]), k
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    from taichi_sph import backend
+    backend.init("cpu", "f32")
+    out = tmp_path_factory.mktemp("reference")
+    t = time.perf_counter()
+    summary = simulate.run(scene(), out)
+    assert summary.status == "finished"
+    ref = contents(out / "run.h5")
+    ref["dir"] = out
+    ref["seconds"] = time.perf_counter() - t
+    assert len(ref["time"]) > 100 and len(ref["frame_step"]) == 21
+    return ref
+
+
+def wait_for_samples(path: Path, n: int, proc, timeout=60.0) -> int:
+    """Wait until a running subprocess has flushed at least n samples (reading the file
+    while it is being written)."""
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        assert proc.poll() is None, proc.communicate()
+        if path.exists():
+            try:
+                with RunFile(path) as rf:
+                    if rf.n_samples >= n:
+                        return rf.n_samples
+            except RunFileError:
+                pass
+        time.sleep(0.05)
+    raise AssertionError("the run did not start")
+
+
+# ----------------------------------------------------------------------------- resume
+def test_resume_reproduces_the_uninterrupted_run_bit_for_bit(reference, tmp_path):
+    """Stopped twice at steps that fall between checks, flushes and frames, resumed twice:
+    the sensor signals and the frames equal the uninterrupted run's, bit for bit."""
+    out = tmp_path / "b"
+    t = time.perf_counter()
+    s1 = simulate.run(scene(), out, stop_after_steps=333)
+    assert s1.status == "interrupted" and s1.steps == 333
+    s2 = simulate.run(scene(), out, resume=True, stop_after_steps=611)
+    assert s2.status == "interrupted" and s2.steps == 611
+    s3 = simulate.run(scene(), out, resume=True)
+    assert s3.status == "finished"
+    print(f"resume test: 3 runs in {time.perf_counter() - t:.1f} s "
+          f"(reference {reference['seconds']:.1f} s)")
+    assert_prefix(contents(out / "run.h5"), reference, len(reference["time"]), len(reference["frame_step"]))
+    with h5py.File(out / "run.h5", "r") as f:     # a finished file holds exactly what it counts
+        assert f["sensors/time"].shape[0] == f["sensors/count"][()] == len(reference["time"])
+        assert f["frames/position"].shape[0] == f["frames/count"][()]
+        assert f.attrs["status"] == "finished"
+
+
+def test_resume_refuses_a_different_scene(reference, tmp_path):
+    out = tmp_path / "b"
+    simulate.run(scene(), out, stop_after_steps=60)
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
+    with pytest.raises(ConfigError, match="differs.*numerics.alpha"):
+        simulate.run(scene(["numerics.alpha=0.1"]), out, resume=True)
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before
+
+
+# ----------------------------------------------------------------------------- signals
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_signal_finishes_the_step_checkpoints_and_resumes(reference, tmp_path, signum):
+    out = tmp_path / "run"
+    t = time.perf_counter()
+    proc = subprocess.Popen(cli(out), cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    wait_for_samples(out / "run.h5", 20, proc)
+    proc.send_signal(signum)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert "checkpoint" in stderr and "--resume" in stderr, stderr
+    command = stderr.strip().splitlines()[-1].strip()
+    assert (out / "checkpoint.npz").exists()
+    with h5py.File(out / "run.h5", "r") as f:
+        assert f.attrs["status"] == "interrupted"
+        n = int(f["sensors/count"][()])
+        assert 20 <= n < len(reference["time"])
+    if signum == signal.SIGINT:         # continue with the very command the message gives
+        done = subprocess.run(shlex.split(command) + ["--no-progress"], cwd=REPO, env=ENV,
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+    else:
+        simulate.run(scene(), out, resume=True)
+    print(f"signal test ({signal.Signals(signum).name}): {time.perf_counter() - t:.1f} s")
+    assert_prefix(contents(out / "run.h5"), reference, len(reference["time"]), len(reference["frame_step"]))
+
+
+# ----------------------------------------------------------------------------- SIGKILL
+def test_sigkill_at_random_moments_leaves_a_readable_complete_file(reference, tmp_path):
+    """Five SIGKILLs at random moments (one during start-up, four during the run, wherever
+    the writer happens to be): the run file always opens with plain h5py and with RunFile,
+    its series have one length, it holds every sample a reader saw just before the kill, and
+    those samples are the reference's, bit for bit. The last killed run is then resumed to
+    the end and equals the reference."""
+    seed = int.from_bytes(os.urandom(4), "little")
+    rng = random.Random(seed)
+    n_ref = len(reference["time"])
+    t_all = time.perf_counter()
+    report = []
+    for i in range(5):
+        out = tmp_path / f"run{i}"
+        proc = subprocess.Popen(cli(out), cwd=REPO, env=ENV, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        seen = (0, 0)
+        if i == 0:
+            time.sleep(rng.uniform(0.2, 2.5))             # start-up: before or just after the file appears
+        else:
+            wait_for_samples(out / "run.h5", 1, proc)
+            time.sleep(rng.uniform(0.0, 1.0))
+            with RunFile(out / "run.h5") as rf:           # what a reader sees just before the kill
+                seen = (rf.n_samples, rf.n_frames)
+        proc.kill()
+        proc.wait(timeout=30)
+        path = out / "run.h5"
+        if not path.exists():
+            assert i == 0
+            report.append("killed before the run file existed")
+            continue
+        with h5py.File(path, "r") as f:                   # plain h5py: no SWMR, no h5clear
+            ns, nf = int(f["sensors/count"][()]), int(f["frames/count"][()])
+            assert f["sensors/time"].shape[0] >= ns and f["sensors/pressure"].shape[0] >= ns
+            assert f["frames/position"].shape[0] >= nf
+        got = contents(path)
+        assert len(got["time"]) == ns and len(got["frame_step"]) == nf
+        assert ns >= seen[0] and nf >= seen[1]
+        assert_prefix(got, reference)
+        report.append(f"{ns}/{n_ref} samples, {nf} frames (a reader saw {seen[0]}, {seen[1]})")
+    last = tmp_path / "run4"
+    resumed = (last / "checkpoint.npz").exists()
+    if resumed:                                           # resume after the last SIGKILL
+        simulate.run(scene(), last, resume=True)
+        assert_prefix(contents(last / "run.h5"), reference, n_ref, len(reference["frame_step"]))
+    print(f"kill test (seed {seed}): {time.perf_counter() - t_all:.1f} s; " + "; ".join(report)
+          + ("; resumed after the last kill" if resumed else ""))
+
+
+WRITER_LOOP = """
+import sys, numpy as np
+from taichi_sph.runfile import RunWriter
+sensors = dict(names=["a", "b"], position=np.zeros((2, 2)), area=np.zeros(2), group=["a", "b"], wall=["", ""])
+w = RunWriter.create(sys.argv[1], {"config_toml": ""}, sensors, np.zeros((1, 2)), 100,
+                     sample_capacity=10**5, frame_capacity=10**3)
+print("ready", flush=True)
+i = k = 0
+while True:                       # nothing but appends: a kill lands inside one most of the time
+    t = np.arange(i, i + 7, dtype=float)
+    w.append_sensors(t, np.arange(i, i + 7), np.stack([t, -t], 1).astype("f4"))
+    i += 7
+    if i % 49 == 0:
+        x = np.full((100, 2), k, "f4")
+        w.append_frame(float(k), k, x, x, x[:, 0], x[:, 0])
+        k += 1
+"""
+
+
+def test_sigkill_inside_the_writer_never_breaks_the_file(tmp_path):
+    """The writer alone, appending as fast as it can, killed five times at random: every
+    file opens with plain h5py and holds exactly its counted rows, each one complete."""
+    rng = random.Random(int.from_bytes(os.urandom(4), "little"))
+    for i in range(5):
+        path = tmp_path / f"w{i}.h5"
+        proc = subprocess.Popen([sys.executable, "-c", WRITER_LOOP, str(path)], cwd=REPO, env=ENV,
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.02, 0.4))
+        proc.kill()
+        proc.wait(timeout=30)
+        with h5py.File(path, "r") as f:
+            n, nf = int(f["sensors/count"][()]), int(f["frames/count"][()])
+            assert np.array_equal(f["sensors/time"][:n], np.arange(n))
+            assert np.array_equal(f["sensors/step"][:n], np.arange(n))
+            assert np.array_equal(f["sensors/pressure"][:n, 1], -np.arange(n, dtype="f4"))
+            assert np.array_equal(f["frames/time"][:nf], np.arange(nf))
+            for k in range(nf):
+                assert (f["frames/position"][k] == k).all() and (f["frames/density"][k] == k).all()
+        with RunFile(path) as rf:
+            assert rf.n_samples == n and rf.n_frames == nf and len(rf.sensors().pressure) == n
+
+
+# ----------------------------------------------------------------------------- refusals
+def _listing(path: Path):
+    if not path.exists():
+        return None
+    return sorted((str(p.relative_to(path)), p.stat().st_size, p.stat().st_mtime_ns) for p in path.rglob("*"))
+
+
+def test_cli_bad_input_exits_2_without_traceback_and_writes_nothing(reference, tmp_path, capsys):
+    existing = tmp_path / "existing"
+    shutil.copytree(reference["dir"], existing)
+    a_file = tmp_path / "somefile"
+    a_file.write_text("x")
+    bad_toml = tmp_path / "bad.toml"
+    bad_toml.write_text("[tank\nlength = 1")
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00garbage")
+    fresh = tmp_path / "fresh"
+
+    def scene_file(path):
+        return [sys.executable, "-m", "taichi_sph.simulate", str(path), "--out", str(fresh)]
+
+    real_process = [      # a real process: exit code 2, no traceback, nothing written
+        (cli(existing), existing, "already holds a run"),
+        (cli(existing, "--overwrite", "--resume"), existing, "not allowed with"),
+        (cli(a_file / "sub"), a_file, "is a file"),
+        (cli(fresh, sets=SETS + ["numerics.dx=nan"]), fresh, "numerics.dx"),
+        (scene_file(bad_toml), fresh, "not valid TOML"),
+        (scene_file(binary), fresh, "UTF-8"),
+    ]
+    in_process = [        # the same main(), cheaper
+        (cli(Path("/proc/taichi_sph_test/sub")), None, "cannot write"),
+        (cli(fresh, "--resume"), fresh, "holds no run"),
+        (cli(fresh, sets=SETS + ["numerics.dx=1" + "0" * 400]), fresh, "numerics.dx"),
+        (cli(fresh, sets=SETS + ["tank.colour=1"]), fresh, "tank.colour"),
+        (cli(fresh, sets=SETS + ["junk"]), fresh, "KEY=VALUE"),
+        (cli(fresh, "--threads", "0"), fresh, "--threads"),
+        (scene_file(tmp_path), fresh, "directory"),
+        (scene_file(tmp_path / "nope.toml"), fresh, "no such scene file"),
+    ]
+    for args, watched, msg in real_process + in_process:
+        before = _listing(watched) if watched is not None else None
+        if (args, watched, msg) in real_process:
+            p = subprocess.run(args, cwd=REPO, env=ENV, capture_output=True, text=True, timeout=60)
+            code, err = p.returncode, p.stderr
+        else:
+            code, err = simulate.main(args[3:]), capsys.readouterr().err
+        assert code == 2, (args, err)
+        assert "Traceback" not in err and msg in err, (args, err)
+        if watched is not None:
+            assert _listing(watched) == before, args       # nothing written
+    assert not Path("/proc/taichi_sph_test").exists()
+
+
+def test_too_little_disk_is_refused_with_the_estimate(monkeypatch, tmp_path, capsys):
+    import shutil as _shutil
+    real = _shutil.disk_usage
+    monkeypatch.setattr(simulate.shutil, "disk_usage",
+                        lambda p: real(p)._replace(free=100 * 1024))
+    out = tmp_path / "a" / "b"
+    argv = [str(REPO / CONFIG), "--out", str(out), "--no-progress"] + sum((["--set", s] for s in SETS), [])
+    assert simulate.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "needs about" in err and "MiB" in err and "21 frames of 450 particles" in err, err
+    assert "output.frame_interval" in err
+    assert not (tmp_path / "a").exists()
+
+
+def test_a_second_run_on_a_locked_directory_is_refused(tmp_path, capsys):
+    import fcntl
+    out = tmp_path / "run"
+    out.mkdir()
+    with open(out / simulate.LOCK_NAME, "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        argv = [str(REPO / CONFIG), "--out", str(out)] + sum((["--set", s] for s in SETS), [])
+        assert simulate.main(argv) == 2
+    assert "another run is writing" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == [simulate.LOCK_NAME]
+
+
+def test_a_full_disk_during_the_run_is_exit_4_and_keeps_the_file(reference, monkeypatch, tmp_path, capsys):
+    from taichi_sph.runfile import RunWriter
+    real, calls = RunWriter.append_frame, []
+
+    def failing(self, *a, **k):
+        calls.append(1)
+        if len(calls) > 5:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(RunWriter, "append_frame", failing)
+    out = tmp_path / "run"
+    argv = [str(REPO / CONFIG), "--out", str(out)] + sum((["--set", s] for s in SETS), [])
+    assert simulate.main(argv) == 4
+    err = capsys.readouterr().err
+    assert "the disk is full" in err and "--resume" in err and "Traceback" not in err
+    got = contents(out / "run.h5")
+    assert len(got["frame_step"]) == 5
+    assert_prefix(got, reference)
+
+
+# ----------------------------------------------------------------------------- blow-up
+def test_blow_up_exits_3_with_when_what_where_causes_and_the_last_good_frame(tmp_path, capsys):
+    """A sound speed of 0.6 x the front speed (Mach > 1 within a few dozen steps)."""
+    from taichi_sph import backend
+    backend.init("cpu", "f32")
+    bad = ["numerics.sound_speed_factor=0.6", "numerics.check_interval=10", "time.t_end=1.0"]
+    out = tmp_path / "u"
+    argv = [str(REPO / CONFIG), "--out", str(out)] + sum((["--set", s] for s in SETS + bad), [])
+    assert simulate.main(argv) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    for piece in ("unstable", "t = ", "step ", "faster than the sound speed", "worst: particle #", "(x = ",
+                  "Likely causes", "numerics.sound_speed_factor", "numerics.cfl", "last good check"):
+        assert piece in err, (piece, err)
+    with h5py.File(out / "run.h5", "r") as f:
+        a = dict(f.attrs)
+    assert a["status"] == "unstable" and a["failure_kind"] == "speed"
+    good, fail = int(a["last_good_step"]), int(a["failure_step"])
+    assert 0 < good < fail and good % 10 == 0 and fail - good <= 10
+    with RunFile(out / "run.h5") as rf:
+        assert rf.n_frames - 1 == int(a["last_good_frame"])
+        last = rf.frame(-1)
+        assert last["step"] == good
+        assert np.isfinite(last["position"]).all() and np.isfinite(last["velocity"]).all()
+        assert rf.sensors().step.max() <= good          # nothing unvouched for is kept
+    # the last good frame is the state at that step: a run stopped there has the same state
+    stop = tmp_path / "s"
+    simulate.run(scene(bad), stop, stop_after_steps=good)
+    from taichi_sph.recorder import read_checkpoint
+    ck = read_checkpoint(stop)
+    n_fluid = len(last["position"])
+    x = np.empty((n_fluid, 2), np.float32)
+    fluid = ck["pid"] < n_fluid
+    x[ck["pid"][fluid]] = ck["x"][fluid]
+    assert np.array_equal(x, last["position"])
+
+
+def test_every_failure_kind_is_diagnosed():
+    from taichi_sph.solver import Diagnostics
+    sc = scene()
+    c0 = sc.derived().c0
+    ok = dict(non_finite=0, rho_min=0.99, rho_max=1.05, v_max=1.0, behind_wall=0, gone=0)
+    assert simulate.diagnose(Diagnostics(**ok), sc, c0) is None
+    for change, kind in ((dict(non_finite=3), "non-finite"), (dict(rho_max=1.7), "density"),
+                         (dict(rho_min=0.5), "density"), (dict(v_max=2 * c0), "speed"), (dict(gone=2), "gone")):
+        found = simulate.diagnose(Diagnostics(**{**ok, **change}), sc, c0)
+        assert found is not None and found[0] == kind
+        causes = simulate.likely_causes(kind, sc)
+        assert "'numerics." in causes or "'tank." in causes
+    assert "right wall" in simulate.describe_place(1.60, 0.3, sc)
+    assert "bed" in simulate.describe_place(0.8, 0.001, sc)
+    assert "above the top" in simulate.describe_place(0.8, 5.0, sc)
+
+
+def test_an_initial_state_that_fails_is_refused_before_running():
+    with pytest.raises(ConfigError, match="numerics.sound_speed_factor.*max_density_ratio"):
+        scene(["numerics.sound_speed_factor=0.3"])
+
+
+# ----------------------------------------------------------------------------- bad run files
+def test_reader_rejects_foreign_truncated_and_newer_files(reference, tmp_path):
+    from taichi_sph import post, render
+    src = reference["dir"] / "run.h5"
+    text = tmp_path / "text.h5"
+    text.write_text("not a run file\n")
+    empty = tmp_path / "empty.h5"
+    empty.write_bytes(b"")
+    foreign = tmp_path / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f["x"] = np.arange(3)
+    newer = tmp_path / "newer.h5"
+    shutil.copy(src, newer)
+    with h5py.File(newer, "r+") as f:
+        f.attrs["format_version"] = 99
+    cases = [(text, "not an HDF5 file"), (empty, "not an HDF5 file"), (foreign, "not a taichi_sph run file"),
+             (newer, "newer than this taichi_sph reads"), (tmp_path, "directory"), (tmp_path / "no.h5", "no such file")]
+    size = src.stat().st_size
+    for frac in (0.02, 0.3, 0.6, 0.95):
+        cut = tmp_path / f"cut{frac}.h5"
+        cut.write_bytes(src.read_bytes()[: int(size * frac)])
+        cases.append((cut, "truncated"))
+    for path, msg in cases:
+        with pytest.raises(RunFileError, match=msg):
+            with RunFile(path) as rf:                       # opening, or reading everything
+                rf.sensors()
+                [rf.frame(k) for k in range(rf.n_frames)]
+        with pytest.raises(RunFileError):
+            post.load_results(path)
+    for path, msg in cases[2:5]:
+        assert render.main([str(path), "--out", str(tmp_path / "png")]) == 2
+
+
+def test_an_old_format_1_file_is_still_read(reference, tmp_path):
+    """A file of format 1 (no counts; the length is that of /sensors/time)."""
+    old = tmp_path / "v1.h5"
+    shutil.copy(reference["dir"] / "run.h5", old)
+    with h5py.File(old, "r+") as f:
+        f.attrs["format_version"] = 1
+        del f["sensors/count"], f["frames/count"]
+    assert_prefix(contents(old), reference, len(reference["time"]), len(reference["frame_step"]))
