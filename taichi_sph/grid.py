@@ -11,9 +11,10 @@ stencil ever sees them), marked ``GONE``, and counted in ``n_out``: never droppe
 
 The scan is our own (``ti.algorithms.PrefixSumExecutor`` refuses the CPU backend): each
 row is summed by one thread, the row totals are scanned serially, and the offsets added back
-in parallel. On the CPU the counting pass runs serially, which keeps the order inside a cell
-stable and every run bit-for-bit reproducible; on a GPU it is parallel (atomic slots), so
-sums are reproducible only to round-off there.
+in parallel. The counting pass is parallel (atomic slots, in whatever order the threads come);
+``destinations`` then restores each cell's previous relative order, so the sort is stable and
+the same on every run and every backend: every per-particle sum runs over its neighbours in
+the same order, and a run is bit-for-bit reproducible for a given backend and thread count.
 """
 
 import math
@@ -66,10 +67,9 @@ def cell_xy(p, x0, y0, inv_cell):
 def count_cells(x: ti.types.ndarray(), kind: ti.types.ndarray(), cell_of: ti.types.ndarray(),
                 rank: ti.types.ndarray(), count: ti.types.ndarray(), n_out: ti.types.ndarray(),
                 x0: float, y0: float, inv_cell: float, ncx: ti.i32,
-                xmin: float, xmax: float, ymin: float, ymax: float, serial: ti.template()):
+                xmin: float, xmax: float, ymin: float, ymax: float):
     for c in range(count.shape[0]):
         count[c] = 0
-    ti.loop_config(serialize=serial)
     for i in range(x.shape[0]):
         parked = count.shape[0] - 1
         c = parked
@@ -114,9 +114,23 @@ def exclusive_scan(count: ti.types.ndarray(), start: ti.types.ndarray(), row_sum
 
 @ti.kernel
 def destinations(cell_of: ti.types.ndarray(), rank: ti.types.ndarray(), start: ti.types.ndarray(),
-                 dest: ti.types.ndarray()):
+                 order: ti.types.ndarray(), dest: ti.types.ndarray(), ncells: ti.i32):
+    """Each particle's place in cell order, stable: inside a cell particles keep their previous
+    relative order whatever order the atomic counts came in, so the sort is deterministic on
+    every backend (the parked bucket is left unsorted; its particles take part in nothing)."""
     for i in range(cell_of.shape[0]):
-        dest[i] = start[cell_of[i]] + rank[i]
+        order[start[cell_of[i]] + rank[i]] = i
+    for c in range(ncells):
+        lo, hi = start[c], start[c + 1]
+        for k in range(lo + 1, hi):            # insertion sort by previous index (cells are small)
+            v = order[k]
+            m = k - 1
+            while m >= lo and order[m] > v:
+                order[m + 1] = order[m]
+                m -= 1
+            order[m + 1] = v
+    for k in range(cell_of.shape[0]):
+        dest[order[k]] = k
 
 
 @ti.kernel
@@ -128,10 +142,9 @@ def permute_vec(dest: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types
 class Grid:
     """The grid arrays for one scene; ``sort(state)`` reorders a state by cell."""
 
-    def __init__(self, spec: GridSpec, n: int, serial: bool):
+    def __init__(self, spec: GridSpec, n: int):
         self.spec = spec
         self.n = n
-        self.serial = serial
         nc = spec.ncells
         self.count = ti.ndarray(ti.i32, nc + 1)
         self.start = ti.ndarray(ti.i32, nc + 2)
@@ -139,6 +152,7 @@ class Grid:
         self.cell_of = ti.ndarray(ti.i32, n)
         self.rank = ti.ndarray(ti.i32, n)
         self.dest = ti.ndarray(ti.i32, n)
+        self.order = ti.ndarray(ti.i32, n)
         self.n_out = ti.ndarray(ti.i32, 1)
         self.n_out.fill(0)
 
@@ -146,9 +160,9 @@ class Grid:
         """Count, scan and compute every particle's place in cell order."""
         s = self.spec
         count_cells(x, kind, self.cell_of, self.rank, self.count, self.n_out, s.x0, s.y0, 1.0 / s.cell,
-                    s.ncx, s.xmin, s.xmax, s.ymin, s.ymax, self.serial)
+                    s.ncx, s.xmin, s.xmax, s.ymin, s.ymax)
         exclusive_scan(self.count, self.start, self.row_sum, s.ncx, s.ncy)
-        destinations(self.cell_of, self.rank, self.start, self.dest)
+        destinations(self.cell_of, self.rank, self.start, self.order, self.dest, s.ncells)
 
     def permute(self, src, dst) -> None:
         permute_vec(self.dest, src, dst)

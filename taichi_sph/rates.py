@@ -8,7 +8,7 @@ compiled code does not depend on a scene's size or constants and is compiled onc
 import taichi as ti
 
 from .grid import FLUID, GONE, WALL, stencil_row
-from .physics import artificial_viscosity, kernel_grad_factor, kernel_w, tait_pressure
+from .physics import artificial_viscosity, kernel_grad_factor, kernel_w_tab, tait_pressure
 
 nd = ti.types.ndarray()
 
@@ -16,7 +16,7 @@ nd = ti.types.ndarray()
 @ti.kernel
 def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv: nd, drho: nd,
                 x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
-                h: float, support2: float, inv_h2: float, norm: float,
+                h: float, support2: float, inv_h2: float, norm: float, table: nd, tab_scale: float,
                 alpha: float, alpha_wall: float, c0: float, eps_h2: float, gravity: float):
     for i in range(x.shape[0]):
         if kind[i] == FLUID:
@@ -30,7 +30,7 @@ def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv:
                     x_ij = xi - x[j]
                     r2 = x_ij.dot(x_ij)
                     if r2 < support2 and j != i:
-                        w = kernel_w(r2, inv_h2, norm)
+                        w = kernel_w_tab(r2, tab_scale, table, norm)
                         dw = kernel_grad_factor(w, inv_h2) * x_ij
                         v_ij = vi - v[j]
                         rhoj = rho[j]
@@ -46,7 +46,7 @@ def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv:
 @ti.kernel
 def shepard_density(x: nd, rho: nd, mass: nd, kind: nd, start: nd, rho_new: nd,
                     x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
-                    support2: float, inv_h2: float, norm: float):
+                    support2: float, inv_h2: float, norm: float, table: nd, tab_scale: float):
     """rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid and wall particles, eq. (6)."""
     for i in range(x.shape[0]):
         if kind[i] == FLUID:
@@ -59,7 +59,7 @@ def shepard_density(x: nd, rho: nd, mass: nd, kind: nd, start: nd, rho_new: nd,
                     x_ij = xi - x[j]
                     r2 = x_ij.dot(x_ij)
                     if r2 < support2:                                         # j = i included
-                        w = kernel_w(r2, inv_h2, norm)
+                        w = kernel_w_tab(r2, tab_scale, table, norm)
                         num += mass[j] * w
                         den += mass[j] / rho[j] * w
             rho_new[i] = num / den

@@ -20,7 +20,7 @@ import taichi as ti
 from . import integrator, rates, sensors, walls
 from .config import Scene
 from .grid import FLUID, GONE, WALL, Grid, GridSpec
-from .physics import kernel_norm, tait_b, tait_pressure
+from .physics import kernel_norm, kernel_table_np, kernel_table_scale, tait_b
 from .scene import build_domain, build_particles, build_sensors
 
 nd = ti.types.ndarray()
@@ -126,6 +126,7 @@ class Params:
     volume: float
     dt: float
     wall_p_min: float
+    tab_scale: float
 
     @classmethod
     def from_scene(cls, scene: Scene) -> "Params":
@@ -134,7 +135,8 @@ class Params:
                    alpha=n.alpha, alpha_wall=n.alpha * n.alpha_wall_factor, c0=d.c0,
                    eps_h2=n.viscosity_epsilon * d.h ** 2, gravity=f.gravity, rho0=f.rho0,
                    b=tait_b(f.rho0, d.c0, f.gamma), gamma=f.gamma, volume=d.particle_volume, dt=d.dt,
-                   wall_p_min=0.0 if n.clamp_wall_pressure else -tait_b(f.rho0, d.c0, f.gamma))
+                   wall_p_min=0.0 if n.clamp_wall_pressure else -tait_b(f.rho0, d.c0, f.gamma),
+                   tab_scale=kernel_table_scale(d.h))
 
 
 class Solver:
@@ -156,12 +158,15 @@ class Solver:
         self.fluid_mass0 = parts.fluid_mass
         self.sensor_layout = build_sensors(scene)
         self.grid = Grid(GridSpec.for_domain(build_domain(scene), scene.derived().support, grid_sub),
-                         self.n, serial=is_cpu)
+                         self.n)
         self.s = State(self.n, self.real)      # the current state
         self.s2 = State(self.n, self.real)     # the sort's target, swapped with s
         self.dv = ti.Vector.ndarray(2, self.real, shape=self.n)
         self.drho = ti.ndarray(self.real, shape=self.n)
         self.rho_tmp = ti.ndarray(self.real, shape=self.n)
+        table = kernel_table_np()
+        self.table = ti.ndarray(self.real, shape=len(table))
+        self.table.from_numpy(table.astype(self.np_real))
         self.diag = ti.ndarray(self.real, shape=6)
         m = max(len(self.sensor_layout.names), 1)
         self.n_sensors = len(self.sensor_layout.names)
@@ -206,19 +211,20 @@ class Solver:
     def extrapolate_walls(self) -> None:
         s, q = self.s, self.prm
         walls.extrapolate_wall_pressure(s.x, s.rho, s.p, s.mass, s.kind, self.grid.start, *self._grid_args(),
-                                        q.support2, q.inv_h2, q.norm, q.gravity, q.rho0, q.b, q.gamma,
+                                        q.support2, self.table, q.tab_scale, q.norm, q.gravity, q.rho0, q.b, q.gamma,
                                         q.volume, q.wall_p_min)
 
     def shepard(self) -> None:
         s, q = self.s, self.prm
         rates.shepard_density(s.x, s.rho, s.mass, s.kind, self.grid.start, self.rho_tmp, *self._grid_args(),
-                              q.support2, q.inv_h2, q.norm)
+                              q.support2, q.inv_h2, q.norm, self.table, q.tab_scale)
         rates.apply_shepard(s.rho, s.rho_half, s.p, s.kind, self.rho_tmp, q.rho0, q.b, q.gamma)
 
     def compute_rates(self) -> None:
         s, q = self.s, self.prm
         rates.fluid_rates(s.x, s.v, s.rho, s.p, s.mass, s.kind, self.grid.start, self.dv, self.drho,
-                          *self._grid_args(), q.h, q.support2, q.inv_h2, q.norm, q.alpha, q.alpha_wall,
+                          *self._grid_args(), q.h, q.support2, q.inv_h2, q.norm, self.table, q.tab_scale,
+                          q.alpha, q.alpha_wall,
                           q.c0, q.eps_h2, q.gravity)
 
     def integrate(self) -> None:

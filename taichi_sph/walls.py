@@ -16,7 +16,7 @@ tank at rest, so the paper's unclamped form stays the default.
 import taichi as ti
 
 from .grid import FLUID, WALL, stencil_row
-from .physics import kernel_w, tait_density
+from .physics import kernel_w_tab, tait_density
 
 nd = ti.types.ndarray()
 
@@ -24,7 +24,7 @@ nd = ti.types.ndarray()
 @ti.kernel
 def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd,
                               x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
-                              support2: float, inv_h2: float, norm: float, gravity: float,
+                              support2: float, table: nd, tab_scale: float, norm: float, gravity: float,
                               rho0: float, b: float, gamma: float, volume: float, p_min: float):
     for i in range(x.shape[0]):
         if kind[i] == WALL:
@@ -38,7 +38,7 @@ def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: 
                         x_wf = xi - x[j]
                         r2 = x_wf.dot(x_wf)
                         if r2 < support2:
-                            w = kernel_w(r2, inv_h2, norm)
+                            w = kernel_w_tab(r2, tab_scale, table, norm)
                             # eq. (7): p_f + rho_f f . (x_w - x_f), f = (0, -g)
                             sum_pw += (p[j] - rho[j] * gravity * x_wf[1]) * w
                             sum_w += w

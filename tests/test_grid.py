@@ -12,7 +12,7 @@ def _grid_pairs(x, radius, domain, sub=1):
 
     n = len(x)
     spec = GridSpec.for_domain(domain, radius, sub)
-    grid = Grid(spec, n, serial=True)
+    grid = Grid(spec, n)
     xs = ti.Vector.ndarray(2, ti.f64, shape=n)
     xs.from_numpy(x)
     kind = ti.ndarray(ti.i32, shape=n)
@@ -91,3 +91,18 @@ def test_all_particles_in_one_cell(ti_cpu):
     x = 0.5 + rng.uniform(0, 0.05, size=(60, 2))
     pairs, *_ = _grid_pairs(x, radius, domain)
     assert pairs == neighbour_pairs_np(x, radius) and len(pairs) == 60 * 59 // 2
+
+
+def test_sort_is_stable_inside_each_cell(ti_cpu):
+    """Whatever order the parallel atomic counts come in, a cell keeps its particles' previous
+    relative order, so the sort (and every neighbour sum after it) is reproducible."""
+    rng = np.random.default_rng(7)
+    radius = 0.05
+    domain = Domain(0.0, 1.0, 0.0, 1.0)
+    x = rng.uniform(0, 1, size=(3000, 2))
+    _, dest, start, grid, _ = _grid_pairs(x, radius, domain)
+    inv = np.empty(len(x), dtype=np.int64)
+    inv[dest] = np.arange(len(x))
+    for c in range(grid.spec.ncells):
+        ids = inv[start[c]:start[c + 1]]
+        assert np.all(np.diff(ids) > 0)

@@ -100,3 +100,12 @@ def test_taichi_functions_match_their_numpy_twins(ti_cpu):
     np.testing.assert_allclose(o[:, 1], kernel_grad_np(np.c_[r, 0 * r], h)[:, 0], rtol=1e-5, atol=1e-3)
     np.testing.assert_allclose(o[:, 2], tait_pressure_np(rho, rho0, c0, gamma), rtol=2e-4, atol=2.0)
     np.testing.assert_allclose(o[:, 3], rho, rtol=1e-5)
+
+
+def test_tabulated_kernel_matches_eq1():
+    from taichi_sph.physics import kernel_w_tab_np
+    h = 0.003
+    r = np.linspace(0.0, 2.9999 * h, 10_001)
+    err = np.abs(kernel_w_tab_np(r, h) - kernel_w_np(r, h)) * math.pi * h * h   # relative to W(0)
+    assert err.max() < 1e-6
+    assert kernel_w_tab_np(3.0 * h, h) == 0.0
