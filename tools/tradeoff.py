@@ -1,0 +1,184 @@
+"""The speed-for-accuracy trade of lobovsky_03, measured.
+
+    python tools/tradeoff.py [--full] [--arch ARCH] [--threads N] [--runs DIR] [--out DIR]
+
+Runs (or reuses, through the validation tool's ``ensure_run``: same resolved scene, finished)
+the H = 300 mm dam break over resolution, precision and CFL number, and writes a table, a CSV
+and a plot of wall time against error into ``renders/tradeoff/``. The error of a run is the
+mean |relative difference| of its filtered P1-P4 first-impact peaks and of the surge front at
+T = 1, 1.5, 2 against (a) the experiment (P1: the median peak of the 100 repetitions, 3.11;
+P2, P3: the event-5 repetition; the front: Lobovsky's Table 1 values) and (b) the finest run
+of the set. P4 has no distinct first-impact peak in the experiment, so it enters (b) only.
+
+The default set varies one factor at a time: resolution 100 x 50, 150 x 75, 200 x 100 (f32,
+CFL 0.25); precision f64 and CFL 0.1 and 0.3 at 100 x 50 (the cheapest resolution, where
+their effect is largest); CFL 0.4 is refused by the scene check (above ``config.CFL_MAX``).
+``--full`` adds 300 x 150 (about an hour on two CPU cores) and the f64 / CFL variants at
+200 x 100.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from taichi_sph import post  # noqa: E402
+from taichi_sph import validate as V  # noqa: E402
+from taichi_sph.config import CFL_MAX, ConfigError  # noqa: E402
+
+SENSORS = ("P1", "P2", "P3", "P4")
+FRONT_T = (1.0, 1.5, 2.0)
+
+
+def plan(full: bool) -> list[tuple[str, V.RunSpec]]:
+    """(factor, spec) in run order, cheapest first. Keys match the validation tool's runs."""
+    r = V.RunSpec
+    specs = [
+        ("resolution", r("lobovsky_03_dx6", "lobovsky_03.toml", ("numerics.dx=0.006",), "100 x 50, f32, CFL 0.25")),
+        ("resolution", r("lobovsky_03_dx4", "lobovsky_03.toml", ("numerics.dx=0.004",), "150 x 75, f32, CFL 0.25")),
+        ("resolution", r("lobovsky_03_dx3", "lobovsky_03.toml", (), "200 x 100, f32, CFL 0.25")),
+        ("precision", r("lobovsky_03_dx6_f64", "lobovsky_03.toml", ("numerics.dx=0.006", "numerics.precision=f64"),
+                        "100 x 50, f64, CFL 0.25")),
+        ("cfl", r("lobovsky_03_dx6_cfl0.3", "lobovsky_03.toml", ("numerics.dx=0.006", "numerics.cfl=0.3"),
+                  "100 x 50, f32, CFL 0.3")),
+        ("cfl", r("lobovsky_03_dx6_cfl0.1", "lobovsky_03.toml", ("numerics.dx=0.006", "numerics.cfl=0.1"),
+                  "100 x 50, f32, CFL 0.1")),
+        ("cfl", r("lobovsky_03_dx6_cfl0.4", "lobovsky_03.toml", ("numerics.dx=0.006", "numerics.cfl=0.4"),
+                  "100 x 50, f32, CFL 0.4")),
+    ]
+    if full:
+        specs += [
+            ("precision", r("lobovsky_03_dx3_f64", "lobovsky_03.toml", ("numerics.precision=f64",), "200 x 100, f64, CFL 0.25")),
+            ("cfl", r("lobovsky_03_dx3_cfl0.1", "lobovsky_03.toml", ("numerics.cfl=0.1",), "200 x 100, f32, CFL 0.1")),
+            ("resolution", r("lobovsky_03_dx2", "lobovsky_03.toml", ("numerics.dx=0.002",), "300 x 150, f32, CFL 0.25")),
+        ]
+    return specs
+
+
+def experiment() -> dict[str, float]:
+    ev = post.load_lobovsky_event5()
+    out = {"P1": post.LOBOVSKY_SENSOR1_PEAK["median"]}
+    for name, key in (("P2", "2"), ("P3", "3")):
+        out[name] = float(ev[key]["peak_pstar"])
+    for T in FRONT_T:
+        out[f"X({T:g})"] = float(post.LOBOVSKY_TABLE1[T])
+    return out
+
+
+def measures(sig: "V.Signals", tau_T: float) -> dict[str, float]:
+    m = sig.metrics(tau_T)
+    out = {n: float(m[n].peak) for n in SENSORS if n in m}
+    Tf, Xf = sig.front()
+    for T, X in zip(FRONT_T, V.front_at(Tf, Xf, FRONT_T)):
+        out[f"X({T:g})"] = float(X)
+    return out
+
+
+def mean_abs_rel(a: dict, b: dict, keys) -> float:
+    vals = [abs(V.rel(a.get(k), b.get(k))) for k in keys if k in a and k in b]
+    vals = [v for v in vals if math.isfinite(v)]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--full", action="store_true")
+    p.add_argument("--arch", default="cpu")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--runs", type=Path, default=REPO / "runs" / "validation")
+    p.add_argument("--out", type=Path, default=REPO / "renders" / "tradeoff")
+    p.add_argument("--tau", type=float, help="time filter tau_T (default: the validation's rule on the finest run)")
+    a = p.parse_args(argv)
+    a.out.mkdir(parents=True, exist_ok=True)
+    rows, sigs = [], {}
+    for factor, spec in plan(a.full):
+        try:
+            spec.scene()
+        except ConfigError as exc:
+            rows.append({"factor": factor, "label": spec.label, "status": f"refused: {exc}"})
+            print(f"[tradeoff] {spec.label}: refused: {exc}")
+            continue
+        rec = V.ensure_run(spec, a.runs, arch=a.arch, threads=a.threads, log=print)
+        sigs[spec.key] = (factor, spec, V.Signals.load(rec))
+    finest_key = "lobovsky_03_dx2" if "lobovsky_03_dx2" in sigs else "lobovsky_03_dx3"
+    finest = sigs[finest_key][2]
+    tau = a.tau if a.tau else V.choose_tau(finest)[0]
+    ref_fine = measures(finest, tau)
+    exp = experiment()
+    exp_keys = ["P1", "P2", "P3"] + [f"X({T:g})" for T in FRONT_T]
+    fine_keys = list(SENSORS) + [f"X({T:g})" for T in FRONT_T]
+    for key, (factor, spec, sig) in sigs.items():
+        m = measures(sig, tau)
+        rows.append({"factor": factor, "label": spec.label, "status": sig.rec.status,
+                     "n_particles": sig.n_fluid + sig.n_wall, "steps": sig.steps,
+                     "wall_time_s": sig.wall_time, "M_fluid_steps_per_s": sig.fluid_steps_per_s / 1e6,
+                     **{k: m.get(k) for k in fine_keys},
+                     "err_vs_experiment": mean_abs_rel(m, exp, exp_keys),
+                     "err_vs_finest": mean_abs_rel(m, ref_fine, fine_keys) if key != finest_key else 0.0})
+    cols = ["factor", "label", "status", "n_particles", "steps", "wall_time_s", "M_fluid_steps_per_s",
+            *fine_keys, "err_vs_experiment", "err_vs_finest"]
+    with open(a.out / "tradeoff.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+    _plot(rows, a.out / "tradeoff.png")
+    _report(rows, cols, tau, exp, finest_key, a.out / "REPORT.md")
+    print(f"[tradeoff] wrote {a.out / 'REPORT.md'}")
+    return 0
+
+
+def _plot(rows, path: Path) -> None:
+    plt = V._mpl()
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), sharex=True)
+    marks = {"resolution": "o-", "precision": "s", "cfl": "^"}
+    for i, which in enumerate(("err_vs_experiment", "err_vs_finest")):
+        for factor, style in marks.items():
+            rs = [r for r in rows if r["factor"] == factor and "wall_time_s" in r]
+            if not rs:
+                continue
+            ax[i].plot([r["wall_time_s"] for r in rs], [100 * r[which] for r in rs], style, label=factor, mfc="none")
+            for r in rs:
+                ax[i].annotate(r["label"].split(",")[0] if factor == "resolution" else r["label"].split(", ", 1)[1],
+                               (r["wall_time_s"], 100 * r[which]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        ax[i].set_xscale("log")
+        ax[i].set_xlabel("wall time on 2 CPU cores, s")
+        ax[i].set_ylabel("mean |relative error|, %")
+        ax[i].set_title("against the experiment" if i == 0 else "against the finest run")
+        ax[i].legend()
+    V.save_png(fig, path)
+
+
+def _report(rows, cols, tau, exp, finest_key, path: Path) -> None:
+    lines = ["# Speed for accuracy: lobovsky_03", "",
+             "Written by `python tools/tradeoff.py`. Each run is the H = 300 mm dam break to T = 8 on "
+             "2 CPU threads; peaks are filtered with eq. (15), tau_T = %.3f (the validation report's rule). "
+             "Errors are the mean |relative difference| of the P1-P3 peaks and the surge front at "
+             "T = 1, 1.5, 2 against the experiment, and of P1-P4 and the front against the finest run "
+             "(`%s`)." % (tau, finest_key), "",
+             "![wall time against error](tradeoff.png)", "",
+             "| run | status | particles | steps | wall s | M fluid-steps/s | P1 | P2 | P3 | P4 | X(1) | X(1.5) | X(2) | err vs exp | err vs finest |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "wall_time_s" not in r:
+            lines.append(f"| {r['label']} | {r['status'][:60]} |" + " - |" * 13)
+            continue
+        f = V.fmt
+        lines.append(f"| {r['label']} | {r['status']} | {r['n_particles']} | {r['steps']} | {r['wall_time_s']:.0f} | "
+                     f"{r['M_fluid_steps_per_s']:.2f} | " + " | ".join(f(r[k], 2) for k in cols[7:14])
+                     + f" | {100 * r['err_vs_experiment']:.1f} % | {100 * r['err_vs_finest']:.1f} % |")
+    lines += ["", "Experiment: P1 %.2f (median of 100 repetitions), P2 %.2f, P3 %.2f (event 5), X(1) %.3f, "
+              "X(1.5) %.3f, X(2) %.3f (Table 1)." % (exp["P1"], exp["P2"], exp["P3"], exp["X(1)"],
+                                                     exp["X(1.5)"], exp["X(2)"]), ""]
+    path.write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
