@@ -173,6 +173,34 @@ def fit_phase_one(X, Phi, a: float = PAPER_A) -> Fit:
                a_free=math.exp(k_free) if math.isfinite(k_free) else math.nan)
 
 
+ANALYSED_STATUS = ("finished", "unstable", "interrupted")   # a "running" run is left out
+TENSION_P = -1.0            # a wall sensor's P, smoothed at Detector.smooth_T, below this: tension artefact
+
+
+def tension_artefact_T(T, P, det: "Detector" = None) -> float:
+    """End of the valid record: the first time a wall sensor's pressure, smoothed at
+    ``det.smooth_T``, falls below ``TENSION_P`` = -1 (rho g y0), less two smoothing periods; the
+    record's end when that never happens.
+
+    A fluid particle left alone next to the wall (the tip of the jet, a droplet) loses density
+    under the continuity equation and the wall's extrapolated pressure, eq. (7), holds it there
+    in tension; its Tait pressure, eq. (4), B((rho/rho0)^7 - 1) with B / (rho0 g y0) = 28.6, is
+    ~ -1 at rho/rho0 = 0.995 and -10 at 0.94, and it dominates eq. (14) at a sensor with no
+    other fluid near it, pulling the wall force down by up to Phi ~ 1. The bulk flow's own
+    suction, smoothed over 0.1, stays above -0.6 in every run of the study (the impact's
+    ringing goes below -2 unsmoothed but averages out), so -1 separates the two."""
+    T = np.asarray(T, dtype=float)
+    P = np.asarray(P, dtype=float)
+    det = det or Detector()
+    if T.size < 2:
+        return float(T[-1]) if T.size else math.nan
+    Ps = post.gaussian_time_filter(T, P, det.smooth_T)
+    bad = np.flatnonzero(Ps.min(axis=1) < TENSION_P)
+    if bad.size == 0:
+        return float(T[-1])
+    return max(float(T[0]), float(T[bad[0]]) - 2.0 * det.smooth_T)
+
+
 def analysis_tau_T(dx: float, y0: float) -> float:
     """Smoothing period of eq. (15) in T units for this resolution (module docstring)."""
     return TAU_PER_DX * dx / y0
@@ -202,7 +230,9 @@ class CaseAnalysis:
     y0: float
     d: float
     dx: float
-    T_end: float
+    T_end: float         # end of the analysed record (T_valid, or the run's end)
+    T_planned: float     # the scene's t_end, in T
+    T_record: float      # end of the recorded samples
     tau_T: float
     group: str
     n_fluid: int
@@ -210,7 +240,7 @@ class CaseAnalysis:
     p1: PhaseOne
     global_max: float    # of Phi_s
     T_global: float
-    global_near_end: bool
+    global_near_end: bool  # the record ends (or turns invalid) within END_MARGIN_T after it
     global_max_tau: float  # of Phi (pressure filter only): inflated by the acoustic ringing
     P_peak: float        # the maximal first-impact pressure peak
     T_P_peak: float
@@ -232,13 +262,20 @@ class CaseAnalysis:
         return self.p1.value / self.paper_phi - 1.0
 
     @property
+    def front_speed(self) -> float:
+        """X / T_onset: the surge's mean speed from the gate to the wall, in sqrt(g y0)
+        (Ritter's dry-bed front: 2)."""
+        return self.X / self.p1.T_onset if self.p1.T_onset > 0 else math.nan
+
+    @property
     def k(self) -> float:
         return math.log(self.p1.value) / self.X if self.p1.value > 0 and self.X > 0 else math.nan
 
     def row(self) -> dict:
         return {"case": self.name, "X": self.X, "A": self.A, "y0_m": self.y0, "d_m": self.d, "dx_m": self.dx,
-                "status": self.status, "T_end": self.T_end, "tau_T": self.tau_T, "n_fluid": self.n_fluid,
-                "solver_time_s": self.wall_time_s, "T_onset": self.p1.T_onset,
+                "status": self.status, "T_planned": self.T_planned, "T_record": self.T_record,
+                "T_valid": self.T_end, "tau_T": self.tau_T, "n_fluid": self.n_fluid,
+                "solver_time_s": self.wall_time_s, "T_onset": self.p1.T_onset, "front_speed": self.front_speed,
                 "phase_one_kind": self.p1.kind, "phase_one_Phi": self.p1.value,
                 "phase_one_Phi_tau": self.p1.value_raw, "phase_one_T": self.p1.T,
                 "paper_Phi_eq19": self.paper_phi, "rel_to_paper": self.rel_paper, "k_case": self.k,
@@ -269,15 +306,17 @@ def analyse_run(path, tau_T: float | None = None, det: Detector = Detector(), na
     sc = post.Scaling.from_attrs(attrs)
     res = post.load_results(path, tau=sc.t_from_T(tau_T))
     g = downstream_group(res)
-    T, Phi = res.T, res.Phi[g]
+    ix = res.groups[g]
+    Y = sc.Y(res.position[ix, 1])
+    T_valid = tension_artefact_T(res.T, res.P[:, ix], det)
+    n = int(np.searchsorted(res.T, T_valid, side="right"))
+    T, Phi, P = res.T[:n], res.Phi[g][:n], res.P[:n][:, ix]
     p1 = phase_one(T, Phi, det)
     Phs = smooth_force(T, Phi, det)
     X = (float(attrs["wall_x"]) - x0) / y0
     i_g = int(np.argmax(Phs))
     T_last = float(T[-1])
-    ix = res.groups[g]
-    P = res.P[:, ix]
-    Y = sc.Y(res.position[ix, 1])
+    T_planned = float(attrs.get("t_end", res.t[-1])) / sc.t_scale
     if p1.kind != "none":
         m = (T >= p1.T_onset - IMPACT_T[0]) & (T <= p1.T_onset + IMPACT_T[1])
         sub = P[m]
@@ -291,10 +330,11 @@ def analyse_run(path, tau_T: float | None = None, det: Detector = Detector(), na
     runup = _runup(path, y0)
     ca = CaseAnalysis(
         name=name or str(attrs.get("name", path.parent.name)), path=path, status=str(attrs.get("status", "")),
-        X=X, A=y0 / x0, y0=y0, d=float(attrs["wall_x"]) - x0, dx=dx, T_end=T_last, tau_T=tau_T, group=g,
+        X=X, A=y0 / x0, y0=y0, d=float(attrs["wall_x"]) - x0, dx=dx, T_end=T_last, T_planned=T_planned,
+        T_record=float(res.T[-1]), tau_T=tau_T, group=g,
         n_fluid=int(attrs.get("n_fluid", 0)), wall_time_s=float(attrs.get("wall_time_s", 0.0)), p1=p1,
         global_max=float(Phs[i_g]), T_global=float(T[i_g]), global_max_tau=float(np.max(Phi)),
-        global_near_end=bool(T_last - float(T[i_g]) < END_MARGIN_T),
+        global_near_end=bool(T_planned - float(T[i_g]) < END_MARGIN_T or T_last - float(T[i_g]) < END_MARGIN_T),
         P_peak=P_peak, T_P_peak=T_pp, Y_P_peak=Y_pp, phase_two_mean=two,
         runup_Y=runup, tank_Y=float(attrs.get("tank_height", math.nan)) / y0,
         ritter_phi=ritter_phase_one(X, p1.T) if p1.kind != "none" else math.nan, T=T, Phi=Phi, Phi_s=Phs)
@@ -347,7 +387,7 @@ def analyse_study(directory, tau_T: float | None = None, det: Detector = Detecto
         try:
             with RunFile(path) as rf:
                 status = str(rf.attrs.get("status", ""))
-            if status != "finished":
+            if status not in ANALYSED_STATUS:
                 skipped[name] = f"run status {status!r}"
                 continue
             cases.append(analyse_run(path, tau_T, det, name=name))
@@ -544,19 +584,23 @@ def figure_phase_one(sa: StudyAnalysis, compare: list[StudyAnalysis] = ()):
 def figure_wallmap(c: CaseAnalysis, res: post.Results):
     """Fig. 14: P(T, Y) on the downstream wall from its sensor array."""
     fig = None
+    ix = res.groups[c.group]
+    after = res.T >= (c.p1.T_onset if math.isfinite(c.p1.T_onset) else 0.0)
+    wet = res.P[after][:, ix]
+    # colour scale to the 99th percentile of the wet wall: the impact spike would flatten the rest
+    vmax = float(np.percentile(wet[wet > 0], 99)) if np.any(wet > 0) else None
     try:
         from . import render
-        fig = render.figure_wallmap(res, group=c.group)
+        fig = render.figure_wallmap(res, group=c.group, vmax=vmax)
     except Exception:  # noqa: BLE001 - the colleague's renderer is optional; fall back
         fig = None
     if fig is None:
         fig, (ax,) = _figure(7.0, 3.6)
-        ix = res.groups[c.group]
         Y = res.scaling.Y(res.position[ix, 1])
         order = np.argsort(Y)
         step = max(1, len(res.t) // 3000)
         mesh = ax.pcolormesh(res.T[::step], Y[order], res.P[::step][:, ix[order]].T, shading="nearest",
-                             cmap="jet", vmin=0.0, rasterized=True)
+                             cmap="jet", vmin=0.0, vmax=vmax, rasterized=True)
         fig.colorbar(mesh, ax=ax, label="P (1)")
         ax.set_xlabel("T (1)")
         ax.set_ylabel("Y (1)")
@@ -564,7 +608,8 @@ def figure_wallmap(c: CaseAnalysis, res: post.Results):
     t0 = c.p1.T_onset if math.isfinite(c.p1.T_onset) else 0.0
     ax.set_xlim(max(0.0, t0 - 0.3), c.T_end)
     top = c.runup_Y if math.isfinite(c.runup_Y) else c.tank_Y
-    ax.set_ylim(0, min(c.tank_Y, max(1.0, 1.05 * top)))
+    if math.isfinite(top):
+        ax.set_ylim(0, min(c.tank_Y, max(1.0, 1.05 * top)) if math.isfinite(c.tank_Y) else max(1.0, 1.05 * top))
     ax.set_title(f"{c.name}: P(T, Y) on the wall (X = {c.X:.2f}, A = {c.A:.2f}, dx = {c.dx * 1e3:g} mm, "
                  rf"$\tau_T$ = {c.tau_T:.3g})", fontsize=9)
     return fig
@@ -639,18 +684,24 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
              f"{d.window_T:g} after the onset that is followed by a drop of >= {d.prominence:.0%} is the "
              f"phase-one **maximum**; without one, the **plateau** level is Phi_s at its flattest point within "
              f"{d.plateau_T:g} after the end of the steep rise (slope < {d.knee_slope:.0%} of the steepest).")
-    L.append(f"* Global maximum: the largest Phi_s of the run (marked * where it lies within {END_MARGIN_T:g} of "
-             "the run's end and may be cut off). Peak pressure: the largest filtered P of the array's sensors "
+    L.append(f"* Valid record: up to the first tension artefact (a wall sensor's P, smoothed at {d.smooth_T:g}, "
+             f"below {TENSION_P:g}: a lone particle held in tension at the wall), less {2 * d.smooth_T:g}; runs that "
+             "went unstable are analysed up to their last good state.")
+    L.append(f"* Global maximum: the largest Phi_s of the valid record (marked * where it lies within "
+             f"{END_MARGIN_T:g} of the record's end and may be cut off). Peak pressure: the largest filtered P of the array's sensors "
              f"from {IMPACT_T[0]:g} before to {IMPACT_T[1]:g} after the onset. Phase two: the mean Phi_s over "
              f"T_onset + {PHASE_TWO_T[0]:g} ... {PHASE_TWO_T[1]:g}.")
+    L.append("* X / onset: the surge's mean speed from the gate to the wall in sqrt(g y0) (Ritter's front: 2).")
     L.append("* Ritter: 2 U^2 H + H^2 of Ritter's dry-bed wave at the wall at the phase-one time "
              "(momentum flux plus hydrostatic force of the arriving surge; an explanation, not a fit).\n")
     L.append("## Results\n")
-    L.append("| case | X | A | onset T | phase one | Phi_1 | T_1 | eq. (19) | rel. | Ritter | global max "
-             "| T_g | P_peak | Y_peak | phase two | run-up Y / tank Y |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| case | X | A | status | valid to T | onset T | X / onset | phase one | Phi_1 | T_1 | eq. (19) | "
+             "rel. | Ritter | global max | T_g | P_peak | Y_peak | phase two | run-up Y / tank Y |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for c in sorted(sa.cases, key=lambda c: (c.X, c.A)):
-        L.append(f"| {c.name} | {c.X:.2f} | {c.A:.2f} | {_fmt(c.p1.T_onset, '.2f')} | {c.p1.kind} | "
+        L.append(f"| {c.name} | {c.X:.2f} | {c.A:.2f} | {c.status} | {c.T_end:.2f} of {c.T_planned:.2f} | "
+                 f"{_fmt(c.p1.T_onset, '.2f')} | "
+                 f"{_fmt(c.front_speed, '.2f')} | {c.p1.kind} | "
                  f"{_fmt(c.p1.value)} | {_fmt(c.p1.T, '.2f')} | {c.paper_phi:.3f} | {_fmt(c.rel_paper, '+.0%')} | "
                  f"{_fmt(c.ritter_phi)} | {_fmt(c.global_max)}{'*' if c.global_near_end else ''} | "
                  f"{_fmt(c.T_global, '.2f')} | {_fmt(c.P_peak, '.2f')} | {_fmt(c.Y_P_peak, '.2f')} | "

@@ -1,7 +1,8 @@
 """Parameter studies: expand a study file into cases and run them, locally or on a Dask cluster.
 
 ``python -m taichi_sph.sweep STUDY.toml [--out DIR] [--workers N] [--scheduler ADDRESS]
-[--arch ARCH] [--threads N] [--set KEY=VALUE ...] [--overwrite] [--list] [--report [DIR]]``
+[--arch ARCH] [--threads N] [--set KEY=VALUE ...] [--only CASE ...] [--overwrite] [--list]
+[--report [DIR]]``
 
 The study file (TOML)
 ---------------------
@@ -160,6 +161,17 @@ class Study:
 
     def default_out(self) -> Path:
         return DEFAULT_OUT_ROOT / self.name
+
+    def select(self, patterns) -> "Study":
+        """The study with only the cases whose names match one of the glob patterns."""
+        import fnmatch
+        from dataclasses import replace
+        for pat in patterns:
+            if not any(fnmatch.fnmatchcase(c.name, pat) for c in self.cases):
+                raise StudyError(f"--only {pat!r} matches no case; cases: "
+                                 f"{', '.join(c.name for c in self.cases)}")
+        return replace(self, cases=[c for c in self.cases
+                                    if any(fnmatch.fnmatchcase(c.name, pat) for pat in patterns)])
 
 
 def _flatten(table: dict, where: str, prefix: str = "") -> dict:
@@ -562,7 +574,7 @@ def plan_case(case: Case, case_dir: Path, overwrite: bool = False) -> Plan:
             attrs = rf.attrs
     except (RunFileError, OSError) as exc:
         return Plan(case.name, "restart", f"unreadable run file ({exc})")
-    same = str(attrs.get("config_toml", "")) == case.scene.to_toml()
+    same = _same_scene(str(attrs.get("config_toml", "")), case.scene)
     status = str(attrs.get("status", ""))
     if status == "finished":
         if same:
@@ -579,7 +591,19 @@ def plan_case(case: Case, case_dir: Path, overwrite: bool = False) -> Plan:
     return Plan(case.name, "restart", f"{status} run without a usable checkpoint")
 
 
+def _same_scene(config_toml: str, scene: Scene) -> bool:
+    """The stored scene is this one (keys added to the defaults since count as their default)."""
+    if config_toml == scene.to_toml():
+        return True
+    try:
+        from .config import same_scene
+    except ImportError:
+        return False
+    return same_scene(config_toml, scene)
+
+
 def _checkpoint_matches(path: Path, scene: Scene) -> bool:
+    """simulate resumes only a checkpoint of exactly this resolved scene."""
     import numpy as np
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -615,6 +639,8 @@ class CaseResult:
     resumed: bool = False
     host: str = ""
     arch: str = ""
+    code: str = ""                 # the taichi_sph code that ran it (git describe, or the version)
+    notes: list = field(default_factory=list)
 
 
 def run_case(spec: CaseSpec) -> CaseResult:
@@ -636,7 +662,30 @@ def run_case(spec: CaseSpec) -> CaseResult:
     res.elapsed_s = time.perf_counter() - t0
     res.host = socket.gethostname()
     res.resumed = spec.resume
+    res.code = code_version()
+    with contextlib.suppress(Exception):
+        ran = loads_scene(spec.scene_toml).to_toml()
+        if ran != spec.scene_toml:
+            res.notes.append("the scene defaults changed after the sweep resolved this case; it ran with "
+                             "today's defaults (see its scene.toml)")
     return res
+
+
+def code_version() -> str:
+    """``git describe --always --dirty`` of the taichi_sph source, else the package version."""
+    src = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(src), "describe", "--always", "--dirty"], capture_output=True,
+                             text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            return out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("taichi_sph")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def _append_log(out: Path, text: str) -> None:
@@ -658,8 +707,15 @@ def _run_in_process(spec: CaseSpec, out: Path) -> CaseResult:
               f"{'resume' if spec.resume else 'run'} on {socket.gethostname()}", flush=True)
         scene = loads_scene(spec.scene_toml, source=str(out / "scene.toml"))
         try:
-            s = simulate.run(scene, out, arch=spec.arch, threads=spec.threads, overwrite=not spec.resume,
-                             resume=spec.resume, progress=False)
+            try:
+                s = simulate.run(scene, out, arch=spec.arch, threads=spec.threads,
+                                 overwrite=not spec.resume, resume=spec.resume, progress=False)
+            except ConfigError as exc:
+                if not spec.resume:
+                    raise
+                print(f"cannot resume ({exc}); starting again", flush=True)
+                s = simulate.run(scene, out, arch=spec.arch, threads=spec.threads, overwrite=True,
+                                 progress=False)
         except simulate.UnstableRun as exc:
             print(f"unstable: {exc}", flush=True)
             return _result_from_run(spec.name, out, "unstable", str(exc))
@@ -693,6 +749,12 @@ def _run_subprocess(spec: CaseSpec, scene_path: Path, out: Path) -> CaseResult:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             env=env).returncode
+        if rc == simulate.EXIT_INPUT and spec.resume:     # the checkpoint cannot be continued
+            cmd[cmd.index("--resume")] = "--overwrite"
+            log.write("--- cannot resume; starting again\n")
+            log.flush()
+            rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                env=env).returncode
     if rc == simulate.EXIT_OK:
         return _result_from_run(spec.name, out, "finished", "")
     tail = _error_lines(out / LOG_NAME)
@@ -744,12 +806,18 @@ class SweepReport:
         return [n for n, r in self.results.items() if r.status != "finished"]
 
     def write(self) -> None:
+        """Write sweep.json; entries of cases this sweep did not touch (--only) are kept."""
+        path = self.out / SUMMARY_NAME
+        cases = {}
+        if path.exists():
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                cases = dict(json.loads(path.read_text()).get("cases", {}))
+        cases.update({n: {**asdict(r), "plan": asdict(self.plans[n]) if n in self.plans else None}
+                      for n, r in self.results.items()})
         data = {"study": self.study, "started": time.strftime("%Y-%m-%dT%H:%M:%S",
                                                               time.localtime(self.started)),
                 "elapsed_s": round(self.elapsed_s, 1), "interrupted": self.interrupted,
-                "cases": {n: {**asdict(r), "plan": asdict(self.plans[n]) if n in self.plans else None}
-                          for n, r in self.results.items()}}
-        path = self.out / SUMMARY_NAME
+                "cases": cases}
         tmp = path.with_suffix(".json.part")
         tmp.write_text(json.dumps(data, indent=1))
         os.replace(tmp, path)
@@ -793,13 +861,10 @@ def _fraction_done(case_dir: Path) -> float | None:
     from .runfile import RunFile
     try:
         with RunFile(case_dir / RUN_NAME) as rf:
-            t_end = float(rf.attrs.get("t_end", 0.0))
-            # RunFile has no cheap "last sample" accessor (sensors() reads every pressure), so
-            # the time series is read directly; while the run is written a SWMR reader can see
-            # the tail of the series as zeros before its data, hence the max, not the last.
-            times = rf._f["sensors/time"][()]
-            t = float(times.max()) if times.size else 0.0
-        return min(1.0, t / t_end) if t_end > 0 else None
+            a = rf.attrs
+            n = rf.n_samples
+        t_end, dt, every = float(a["t_end"]), float(a["dt"]), int(a["sensor_interval"])
+        return min(1.0, max(0, n - 1) * every * dt / t_end) if t_end > 0 else None
     except Exception:  # noqa: BLE001 - progress is best effort
         return None
 
@@ -918,6 +983,8 @@ def _record(report: SweepReport, prog: Progress, res: CaseResult) -> None:
         prog.done += 1
         msg = (f"{res.name} finished: {res.steps} steps, {_hms(res.wall_time_s)} solver time"
                + (" (resumed)" if res.resumed else ""))
+        if res.notes:
+            msg += "; note: " + "; ".join(res.notes)
     else:
         prog.failed += 1
         msg = f"{res.name} {res.status.upper()}: {res.error}"
@@ -947,14 +1014,6 @@ def _run_local(todo: list[CaseSpec], workers: int, report: SweepReport, prog: Pr
             started: set = set()
             while pending:
                 done, pending = wait(pending, timeout=5.0, return_when=FIRST_COMPLETED)
-                # The pool marks one call more than it has workers as running (its call queue);
-                # the cases really running are the first ones, in submission order.
-                flagged = [f for f in futures if f in pending and f.running()]
-                now_running = set(flagged[:n_workers])
-                for f in now_running - started:
-                    prog.running += 1
-                    prog.line(f"{futures[f].name} started" + (" (resume)" if futures[f].resume else ""))
-                started |= now_running
                 for f in done:
                     spec = futures[f]
                     if f not in started:
@@ -968,6 +1027,14 @@ def _run_local(todo: list[CaseSpec], workers: int, report: SweepReport, prog: Pr
                     except Exception as exc:  # noqa: BLE001
                         res = CaseResult(spec.name, "failed", f"{type(exc).__name__}: {exc}")
                     _record(report, prog, res)
+                # The pool marks one call more than it has workers as running (its call queue);
+                # the cases really running are the first ones, in submission order.
+                flagged = [f for f in futures if f in pending and f.running()]
+                now_running = set(flagged[:n_workers])
+                for f in now_running - started:
+                    prog.running += 1
+                    prog.line(f"{futures[f].name} started" + (" (resume)" if futures[f].resume else ""))
+                started |= now_running
                 prog.heartbeat([futures[f].name for f in pending if f in started])
         except BaseException:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -1095,6 +1162,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key or named parameter in every case, e.g. --set numerics.dx=0.01")
     p.add_argument("--overwrite", action="store_true", help="rerun every case from scratch")
+    p.add_argument("--only", nargs="+", metavar="CASE",
+                   help="run (or list) only the cases with these names (glob patterns, e.g. 'A0.50_*')")
     p.add_argument("--list", action="store_true", help="print the cases and what would be done, run nothing")
     p.add_argument("--report", nargs="?", const=Path("renders/study"), type=Path, metavar="DIR",
                    help="afterwards, write the study report (taichi_sph.study) into DIR "
@@ -1125,6 +1194,8 @@ def main(argv=None) -> int:
     try:
         study = load_study(args.study, args.overrides)
         out = args.out or study.default_out()
+        if args.only:
+            study = study.select(args.only)
         if args.list:
             print(list_cases(study, out, args.overwrite))
             return EXIT_OK

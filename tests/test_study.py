@@ -145,7 +145,7 @@ def test_report_on_a_synthetic_study(tmp_path):
     truth = {}
     for name, y0, X, kind in cases:
         truth[name] = write_case(root, name, y0, X, kind, float(post.paper_force_fit(X)))
-    write_case(root, "broken", 0.3, 3.37, "maximum", 0.4, status="unstable")
+    write_case(root, "broken", 0.3, 3.37, "maximum", 0.4, status="running")   # still being written
     out = tmp_path / "report"
     (out).mkdir()
     (out / "discussion.md").write_text("## Discussion\n\nWritten by hand.\n")
@@ -155,7 +155,7 @@ def test_report_on_a_synthetic_study(tmp_path):
               "fig14_wallmap_X1.68.png", "fig14_wallmap_X6.73.png", "study.csv", "fits.csv"):
         assert (out / f).stat().st_size > 0, f
         assert f in text
-    assert "broken (run status 'unstable')" in text
+    assert "broken (run status 'running')" in text
     assert "Written by hand." in text
     rows = {r["case"]: r for r in csv.DictReader(open(out / "study.csv"))}
     assert set(rows) == set(truth)
@@ -173,3 +173,13 @@ def test_report_on_a_synthetic_study(tmp_path):
     verdicts = {f.claim.split()[0]: f.verdict for f in study.findings(sa)}
     assert verdicts["Phase-one"] == "confirmed"
     assert "confirmed" in text and "| paper, eq. (19) | 0.805 | 1.05 |" in text
+
+
+def test_tension_artefact_cuts_the_record():
+    t = np.arange(0.0, 8.0, 0.002)
+    P = np.zeros((t.size, 3))
+    P[:, 0] = 2.0 * np.sin(2 * np.pi * t / 0.05) * (t > 2)      # impact ringing: deep but zero-mean
+    assert study.tension_artefact_T(t, P) == pytest.approx(t[-1])
+    P[:, 2] = np.where(t > 5.0, -20.0 * (t - 5.0), 0.0)          # a lone particle in growing tension
+    Tv = study.tension_artefact_T(t, P)
+    assert 4.7 < Tv < 5.0

@@ -141,6 +141,22 @@ def test_list_and_cli_input_errors(tmp_path, capsys):
     assert out.count("-> new") == 9 and "A0.25_X13.47" in out
     assert sweep.main([str(JANCIK), "--set", "tank.length=3", "--out", str(tmp_path)]) == sweep.EXIT_INPUT
     assert "grid parameter" in capsys.readouterr().err
+    assert sweep.main([str(JANCIK), "--list", "--only", "A0.50_*", "A1.00_X0.84", "--out", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == ["A0.50_X1.68", "A0.50_X3.37", "A0.50_X6.73", "A1.00_X0.84"]
+    assert sweep.main([str(JANCIK), "--list", "--only", "B*"]) == sweep.EXIT_INPUT
+    assert "matches no case" in capsys.readouterr().err
+
+
+def test_summary_keeps_cases_of_earlier_sweeps(tmp_path):
+    rep = sweep.SweepReport(study="s", out=tmp_path)
+    rep.results["a"] = sweep.CaseResult("a", "finished", wall_time_s=3.0)
+    rep.write()
+    rep2 = sweep.SweepReport(study="s", out=tmp_path)       # e.g. a later --only b
+    rep2.results["b"] = sweep.CaseResult("b", "unstable", "boom")
+    rep2.write()
+    cases = json.loads((tmp_path / sweep.SUMMARY_NAME).read_text())["cases"]
+    assert cases["a"]["wall_time_s"] == 3.0 and cases["b"]["error"] == "boom"
 
 
 def test_sweep_lock(tmp_path):
