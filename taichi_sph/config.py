@@ -8,6 +8,7 @@ key. Derived numbers (h, c0, dt, steps) are computed here, once, in :meth:`Scene
 from __future__ import annotations
 
 import math
+import struct
 import tomllib
 import warnings
 from dataclasses import dataclass, field, fields, asdict
@@ -284,6 +285,17 @@ def _as_float(v) -> float | None:
         return math.inf if v > 0 else -math.inf
 
 
+def _subnormal(v) -> bool:
+    """A float below the normal range (e.g. 5e-324), tested on its bits. Once Taichi has
+    started on the CPU it has set flush-to-zero for the process: "5e-324" then parses as 0.0
+    (and a given time.dt as "derive it"), in a fresh process as 5e-324, so the same file would
+    mean two scenes. Refusing such numbers keeps the meaning of a file fixed."""
+    if not isinstance(v, float):
+        return False
+    bits = struct.unpack("<Q", struct.pack("<d", v))[0]
+    return (bits >> 52) & 0x7FF == 0 and bits & ((1 << 52) - 1) != 0
+
+
 def _num(d: dict, key: str, path: str, *, positive=False, nonneg=False, integer=False) -> float:
     v = d[key]
     dotted = f"{path}.{key}" if path else key
@@ -300,6 +312,8 @@ def _num(d: dict, key: str, path: str, *, positive=False, nonneg=False, integer=
             raise ConfigError(f"'{dotted}' = {_short(v)} is too large (at most {MAX_INT})")
     if not math.isfinite(_as_float(v)):
         raise ConfigError(f"'{dotted}' must be finite, got {_short(v)}")
+    if _subnormal(v):
+        raise ConfigError(f"'{dotted}' = {v!r} is too small to compute with; use 0 or a normal number")
     if positive and not v > 0:
         raise ConfigError(f"'{dotted}' must be > 0, got {v!r}")
     if nonneg and v < 0:
@@ -416,7 +430,8 @@ def _build(d: dict, source: str) -> Scene:
         pos = e["position"]
         if pos is not None:
             if (not isinstance(pos, list) or len(pos) != 2
-                    or not all(_as_float(v) is not None and math.isfinite(_as_float(v)) for v in pos)):
+                    or not all(_as_float(v) is not None and math.isfinite(_as_float(v)) and not _subnormal(v)
+                               for v in pos)):
                 raise ConfigError(f"'{where}.position' must be [x, y] in m, got {_short(pos)}")
             if e["height"] is not None or e["x"] is not None:
                 raise ConfigError(f"'{where}': give either position or wall with height/x, not both")

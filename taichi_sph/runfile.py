@@ -224,6 +224,10 @@ class RunWriter:
     def path(self) -> Path:
         return Path(self._f.filename)
 
+    def attr(self, name: str, default=None):
+        v = self._f.attrs.get(name, default)
+        return v.decode() if isinstance(v, bytes) else v
+
     def set_attrs(self, **attrs) -> None:
         for key, value in attrs.items():
             self._f.attrs[key] = value

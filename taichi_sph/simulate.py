@@ -417,7 +417,7 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
             writer.truncate(int(ck["n_samples"]), int(ck["n_frames"]))
             solver.load_state(ck, int(ck["step_count"]))
             wall_time_before = float(ck["wall_time"])
-            run_id = str(ck.get("run_id", "")) or str(writer._f.attrs.get("run_id", ""))
+            run_id = str(ck.get("run_id", "")) or str(writer.attr("run_id", ""))
             log(f"resuming {scene.name} at step {solver.step_count} (t = {solver.time:.4g} s)")
         else:
             for stale in (CHECKPOINT_NAME, CHECKPOINT_NAME + ".part", "run.xdmf"):
@@ -519,8 +519,7 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
         lock.release()
         for s, h in old.items():
             signal.signal(s, h)
-    if status != "interrupted":
-        _write_sidecars(run_path)
+    _write_sidecars(run_path)        # an interrupted file keeps its allocation: XDMF reads frame_rows
     summary = RunSummary(name=scene.name, out_dir=out, run_file=run_path, n_fluid=solver.n_fluid,
                          n_wall=solver.n_wall, steps=solver.step_count, t_end=solver.time,
                          wall_time_s=wall, compile_time_s=compile_s, arch=info["arch"], status=status,

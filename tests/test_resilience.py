@@ -49,11 +49,15 @@ def contents(run_path: Path) -> dict:
     with RunFile(run_path) as rf:
         s = rf.sensors()
         frames = [rf.frame(k) for k in range(rf.n_frames)]
+        n = int(rf.attrs["n_fluid"])
+
+    def stack(key, tail):
+        return np.array([f[key] for f in frames]) if frames else np.empty((0, n) + tail, np.float32)
+
     return {"time": s.time, "step": s.step, "pressure": s.pressure,
             "frame_step": np.array([f["step"] for f in frames], dtype=np.int64),
-            "position": np.array([f["position"] for f in frames]),
-            "velocity": np.array([f["velocity"] for f in frames]),
-            "density": np.array([f["density"] for f in frames])}
+            "position": stack("position", (2,)), "velocity": stack("velocity", (2,)),
+            "density": stack("density", ())}
 
 
 def assert_prefix(got: dict, ref: dict, n_samples: int | None = None, n_frames: int | None = None):
@@ -130,32 +134,71 @@ def test_resume_refuses_a_different_scene(reference, tmp_path):
     assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before
 
 
+def test_overwrite_replaces_the_run_and_its_checkpoint(reference, tmp_path):
+    out = tmp_path / "again"
+    shutil.copytree(reference["dir"], out)
+    with np.load(out / "checkpoint.npz") as z:
+        old_id = str(z["run_id"])
+    simulate.run(scene(), out, overwrite=True, stop_after_steps=40)
+    with np.load(out / "checkpoint.npz") as z, h5py.File(out / "run.h5", "r") as f:
+        assert str(z["run_id"]) == f.attrs["run_id"] != old_id and int(z["step_count"]) == 40
+        assert f.attrs["status"] == "interrupted" and int(f["sensors/count"][()]) == 8
+
+
+def test_a_checkpoint_is_replaced_atomically(tmp_path, monkeypatch):
+    """A crash while a checkpoint is written leaves the previous one whole."""
+    from types import SimpleNamespace
+    from taichi_sph import recorder
+    sc = scene()
+    solver = SimpleNamespace(scene=sc, step_count=10, n_sensors=0, prm=SimpleNamespace(dt=1e-3),
+                             state_numpy=lambda: {"x": np.zeros((4, 2), np.float32)})
+    writer = SimpleNamespace(counts=lambda: (0, 0), fsync=lambda: None)
+    rec = recorder.Recorder(solver, writer, tmp_path)
+    rec.checkpoint(1.0)
+    solver.step_count = 20
+
+    def crash(fh, **arrays):
+        fh.write(b"PK\x03\x04 half a zip file")
+        raise OSError(errno.EIO, "the machine went down")
+
+    monkeypatch.setattr(recorder.np, "savez", crash)
+    with pytest.raises(OSError):
+        rec.checkpoint(2.0)
+    assert int(recorder.read_checkpoint(tmp_path)["step_count"]) == 10
+
+
 # ----------------------------------------------------------------------------- signals
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_signal_finishes_the_step_checkpoints_and_resumes(reference, tmp_path, signum):
+def _stop_with(proc, signum, out: Path, at_least: int):
+    """Send ``signum`` once the run has flushed ``at_least`` samples; check the exit."""
+    wait_for_samples(out / "run.h5", at_least, proc)
+    proc.send_signal(signum)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert f"{signal.Signals(signum).name}: stopping after this step" in stderr, stderr
+    assert "checkpoint is written at step" in stderr and "--resume" in stderr, stderr
+    with h5py.File(out / "run.h5", "r") as f:              # flushed, marked, resumable
+        assert f.attrs["status"] == "interrupted"
+        n = int(f["sensors/count"][()])
+    with np.load(out / "checkpoint.npz") as z:
+        assert int(z["n_samples"]) == n                    # every sample up to the stop is in the file
+    return stderr.strip().splitlines()[-1].strip(), n
+
+
+def test_sigint_and_sigterm_finish_the_step_checkpoint_and_resume(reference, tmp_path):
+    """SIGINT stops a run; the command its message gives resumes it; SIGTERM stops that
+    one; a last resume finishes: the result equals the uninterrupted run, bit for bit."""
     out = tmp_path / "run"
     t = time.perf_counter()
     proc = subprocess.Popen(cli(out), cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    wait_for_samples(out / "run.h5", 20, proc)
-    proc.send_signal(signum)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
-    assert "Traceback" not in stderr
-    assert "checkpoint" in stderr and "--resume" in stderr, stderr
-    command = stderr.strip().splitlines()[-1].strip()
-    assert (out / "checkpoint.npz").exists()
-    with h5py.File(out / "run.h5", "r") as f:
-        assert f.attrs["status"] == "interrupted"
-        n = int(f["sensors/count"][()])
-        assert 20 <= n < len(reference["time"])
-    if signum == signal.SIGINT:         # continue with the very command the message gives
-        done = subprocess.run(shlex.split(command) + ["--no-progress"], cwd=REPO, env=ENV,
-                              capture_output=True, text=True, timeout=120)
-        assert done.returncode == 0, done.stderr
-    else:
-        simulate.run(scene(), out, resume=True)
-    print(f"signal test ({signal.Signals(signum).name}): {time.perf_counter() - t:.1f} s")
+    command, n1 = _stop_with(proc, signal.SIGINT, out, 16)
+    proc = subprocess.Popen(shlex.split(command), cwd=REPO, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    _, n2 = _stop_with(proc, signal.SIGTERM, out, n1 + 16)
+    assert n1 < n2 < len(reference["time"])
+    simulate.run(scene(), out, resume=True)
+    print(f"signal test: {time.perf_counter() - t:.1f} s (stopped at {n1} and {n2} samples)")
     assert_prefix(contents(out / "run.h5"), reference, len(reference["time"]), len(reference["frame_step"]))
 
 
@@ -180,7 +223,11 @@ def test_sigkill_at_random_moments_leaves_a_readable_complete_file(reference, tm
             time.sleep(rng.uniform(0.2, 2.5))             # start-up: before or just after the file appears
         else:
             wait_for_samples(out / "run.h5", 1, proc)
-            time.sleep(rng.uniform(0.0, 1.0))
+            if i == 4:                                    # the last one is resumed: let it checkpoint
+                while not (out / "checkpoint.npz").exists():
+                    assert proc.poll() is None
+                    time.sleep(0.05)
+            time.sleep(rng.uniform(0.0, 0.8))
             with RunFile(out / "run.h5") as rf:           # what a reader sees just before the kill
                 seen = (rf.n_samples, rf.n_frames)
         proc.kill()
@@ -199,13 +246,11 @@ def test_sigkill_at_random_moments_leaves_a_readable_complete_file(reference, tm
         assert ns >= seen[0] and nf >= seen[1]
         assert_prefix(got, reference)
         report.append(f"{ns}/{n_ref} samples, {nf} frames (a reader saw {seen[0]}, {seen[1]})")
-    last = tmp_path / "run4"
-    resumed = (last / "checkpoint.npz").exists()
-    if resumed:                                           # resume after the last SIGKILL
-        simulate.run(scene(), last, resume=True)
-        assert_prefix(contents(last / "run.h5"), reference, n_ref, len(reference["frame_step"]))
+    last = tmp_path / "run4"                              # resume after the last SIGKILL
+    simulate.run(scene(), last, resume=True)
+    assert_prefix(contents(last / "run.h5"), reference, n_ref, len(reference["frame_step"]))
     print(f"kill test (seed {seed}): {time.perf_counter() - t_all:.1f} s; " + "; ".join(report)
-          + ("; resumed after the last kill" if resumed else ""))
+          + "; the last one resumed to the end")
 
 
 WRITER_LOOP = """
@@ -268,6 +313,9 @@ def test_cli_bad_input_exits_2_without_traceback_and_writes_nothing(reference, t
     binary = tmp_path / "binary.toml"
     binary.write_bytes(b"\xff\xfe\x00garbage")
     fresh = tmp_path / "fresh"
+    damaged = tmp_path / "damaged"
+    shutil.copytree(reference["dir"], damaged)
+    (damaged / "checkpoint.npz").write_bytes(b"PK\x03\x04 not really a zip")
 
     def scene_file(path):
         return [sys.executable, "-m", "taichi_sph.simulate", str(path), "--out", str(fresh)]
@@ -283,6 +331,7 @@ def test_cli_bad_input_exits_2_without_traceback_and_writes_nothing(reference, t
     in_process = [        # the same main(), cheaper
         (cli(Path("/proc/taichi_sph_test/sub")), None, "cannot write"),
         (cli(fresh, "--resume"), fresh, "holds no run"),
+        (cli(damaged, "--resume"), damaged, "is damaged"),
         (cli(fresh, sets=SETS + ["numerics.dx=1" + "0" * 400]), fresh, "numerics.dx"),
         (cli(fresh, sets=SETS + ["tank.colour=1"]), fresh, "tank.colour"),
         (cli(fresh, sets=SETS + ["junk"]), fresh, "KEY=VALUE"),
