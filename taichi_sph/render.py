@@ -31,8 +31,8 @@ the tank from wall to wall and from the bed to the highest fluid of the frames r
 instead of ``--every N``.
 
 The colour range is fixed over the whole sequence, so that frames can be compared: either
-``--vmin/--vmax`` (in the units of the field), or from the data inside the window over all
-frames rendered: the largest per-frame 99.9th percentile (single-particle spikes would
+``--vmin/--vmax`` (in the units of the field), or from the data over all frames rendered
+(inside ``--window`` when one is given): the largest per-frame 99.9th percentile (single-particle spikes would
 otherwise wash out the picture; values beyond the range get the end colours, and the colour
 bar shows an arrow), with 0 as the lower end for P and V and the smallest 0.1th percentile
 for the density.
@@ -238,30 +238,60 @@ class FrameSettings:
     png_compression: int = 1        # zlib level of the PNG files (1: fast, 9: small)
 
 
-def default_window(run: RunFile, units: Units, frames: list[int] | None = None
+@dataclass(frozen=True)
+class FrameStats:
+    """What the plan needs to know of one frame (non-dimensional)."""
+    lo: tuple[float, float]    # 0.1th percentile of the fluid's X and Y (nan: no fluid)
+    hi: tuple[float, float]    # 99.9th percentile of the fluid's X and Y
+    n: int                     # fluid particles counted for the colour range
+    v_lo: float                # 0.1th and 99.9th percentiles, minimum and maximum of the field
+    v_hi: float
+    v_min: float
+    v_max: float
+
+
+def frame_stats(frame: dict, field: str, units: Units, window=None) -> FrameStats:
+    """Statistics of one frame: the fluid's extent, and the field over the particles inside
+    ``window`` (X0, X1, Y0, Y1), or over all particles when the window is None."""
+    pos = np.asarray(frame["position"], dtype=np.float64) / units.y0
+    v = field_values(frame, field, units)
+    ok = np.isfinite(pos).all(axis=1) & np.isfinite(v)
+    pos, v = pos[ok], v[ok]
+    nan = float("nan")
+    lo = hi = (nan, nan)
+    if len(pos):
+        q = np.percentile(pos, [0.1, 99.9], axis=0)
+        lo, hi = (float(q[0, 0]), float(q[0, 1])), (float(q[1, 0]), float(q[1, 1]))
+    if window is not None:
+        x0, x1, y0, y1 = window
+        v = v[(pos[:, 0] >= x0) & (pos[:, 0] <= x1) & (pos[:, 1] >= y0) & (pos[:, 1] <= y1)]
+    if len(v) == 0:
+        return FrameStats(lo, hi, 0, nan, nan, nan, nan)
+    q = np.percentile(v, [0.1, 99.9])
+    return FrameStats(lo, hi, len(v), float(q[0]), float(q[1]), float(v.min()), float(v.max()))
+
+
+def default_window(walls: np.ndarray, stats: list[FrameStats], units: Units, dx: float
                    ) -> tuple[float, float, float, float]:
     """The tank and the fluid: X over the walls (or the fluid), Y from the bed to the highest
     fluid of the frames (the 99.9th percentile of each frame, so that single droplets do not
     count, and at least the initial column), with a margin of two particle spacings."""
-    frames = list(range(run.n_frames)) if frames is None else list(frames)
-    walls = run.wall_position().reshape(-1, 2)
+    walls = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
     walls = walls[np.isfinite(walls).all(axis=1)] / units.y0
-    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
-    for k in frames:
-        pos = np.asarray(run.frame(k)["position"], dtype=np.float64)
-        pos = pos[np.isfinite(pos).all(axis=1)] / units.y0
-        if len(pos):
-            lo = np.minimum(lo, np.percentile(pos, 0.1, axis=0))
-            hi = np.maximum(hi, np.percentile(pos, 99.9, axis=0))
+    lo = np.array([s.lo for s in stats], dtype=np.float64).reshape(-1, 2)
+    hi = np.array([s.hi for s in stats], dtype=np.float64).reshape(-1, 2)
+    with np.errstate(all="ignore"):
+        lo = np.nanmin(lo, axis=0) if np.isfinite(lo).any() else np.full(2, np.nan)
+        hi = np.nanmax(hi, axis=0) if np.isfinite(hi).any() else np.full(2, np.nan)
     if len(walls):
         lo[0], hi[0] = walls[:, 0].min(), walls[:, 0].max()
         lo[1] = walls[:, 1].min()
         top = max(hi[1], 1.0) if np.isfinite(hi[1]) else walls[:, 1].max()
         hi[1] = min(top, walls[:, 1].max())
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-        raise RenderError(f"{run.path}: no walls and no fluid in the frames, so there is "
-                          "nothing to frame; give --window")
-    m = 2.0 * float(run.attrs.get("dx", 0.0)) / units.y0
+        raise RenderError("no walls and no fluid in the frames, so there is nothing to frame; "
+                          "give --window")
+    m = 2.0 * dx / units.y0
     lo, hi = lo - m, hi + m
     hi = np.maximum(hi, lo + 1e-3)
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
@@ -289,45 +319,50 @@ def select_frames(times_T: np.ndarray, every: int = 1, at: list[float] | None = 
     return list(range(0, n, every))
 
 
-def plan_frames(run: RunFile, settings: FrameSettings, frames: list[int]) -> FrameSettings:
-    """Fix the window and the colour range over the given frames (one pass over them).
+def plan_frames(run: RunFile, settings: FrameSettings, frames: list[int],
+                stats: list[FrameStats] | None = None) -> FrameSettings:
+    """Fix the window and the colour range over the given frames.
 
-    Raises RenderError when no fluid particle is inside the window in any of the frames.
+    ``stats``: the :func:`frame_stats` of the frames, computed here (one pass over them)
+    when not given. With the default window the colour range is taken over all the fluid
+    (the window then cuts only droplets). Raises RenderError when no fluid particle is
+    inside a given window in any of the frames.
     """
     check_field(settings.field)
     if settings.vmin is not None and settings.vmax is not None and not settings.vmax > settings.vmin:
         raise RenderError(f"--vmax ({settings.vmax:g}) must be above --vmin ({settings.vmin:g})")
     units = Units.of(run.attrs)
-    window = check_window(settings.window if settings.window is not None
-                          else default_window(run, units, frames))
+    if settings.window is not None:
+        check_window(settings.window)
+    if stats is None:
+        stats = [frame_stats(run.frame(k), settings.field, units, settings.window) for k in frames]
+    return plan_from_stats(settings, stats, run.wall_position(), units,
+                           float(run.attrs.get("dx", 0.0)))
+
+
+def plan_from_stats(settings: FrameSettings, stats: list[FrameStats], walls, units: Units,
+                    dx: float) -> FrameSettings:
+    if settings.window is not None:
+        window = check_window(settings.window)
+    else:
+        window = check_window(default_window(walls, stats, units, dx))
     x0, x1, y0, y1 = window
-    lo, hi, vmax_all, vmin_all, seen = [], [], -np.inf, np.inf, 0
-    for k in frames:
-        fr = run.frame(k)
-        X = fr["position"][:, 0] / units.y0
-        Y = fr["position"][:, 1] / units.y0
-        inside = (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
-        v = field_values(fr, settings.field, units)[inside]
-        v = v[np.isfinite(v)]
-        if len(v) == 0:
-            continue
-        seen += 1
-        lo.append(np.percentile(v, 0.1))
-        hi.append(np.percentile(v, 99.9))
-        vmax_all, vmin_all = max(vmax_all, float(v.max())), min(vmin_all, float(v.min()))
-    if frames and seen == 0:
+    seen = [s for s in stats if s.n > 0]
+    if stats and not seen:
         raise RenderError(f"empty window: no fluid particle lies inside X {x0:g}..{x1:g}, "
-                          f"Y {y0:g}..{y1:g} in any of the {len(frames)} frames to render")
+                          f"Y {y0:g}..{y1:g} in any of the {len(stats)} frames to render")
     vmin, vmax = settings.vmin, settings.vmax
     if vmin is None:
-        vmin = 0.0 if settings.field in ("pressure", "velocity") else float(min(lo))
+        vmin = (0.0 if settings.field in ("pressure", "velocity") or not seen
+                else min(s.v_lo for s in seen))
     if vmax is None:
-        vmax = float(max(hi)) if hi else 1.0
+        vmax = max(s.v_hi for s in seen) if seen else 1.0
     if not vmax > vmin:
         vmax = vmin + (abs(vmin) * 0.01 or 1.0)
-    below, above = seen and vmin_all < vmin, seen and vmax_all > vmax
+    below = any(s.v_min < vmin for s in seen)
+    above = any(s.v_max > vmax for s in seen)
     extend = {(False, False): "neither", (True, False): "min",
-              (False, True): "max", (True, True): "both"}[(bool(below), bool(above))]
+              (False, True): "max", (True, True): "both"}[(below, above)]
     return replace(settings, window=window, vmin=float(vmin), vmax=float(vmax), extend=extend)
 
 
@@ -471,15 +506,22 @@ class FrameRenderer:
 _worker: dict = {}
 
 
-def _worker_init(run_path: str, settings: FrameSettings) -> None:
-    run = RunFile(run_path)
-    _worker["run"] = run
-    _worker["renderer"] = FrameRenderer(run.attrs, run.wall_position(), settings)
+def _worker_init(run_path: str) -> None:
+    _worker["run"] = RunFile(run_path)
+    _worker["renderer"] = None
 
 
-def _worker_frame(job: tuple[int, str]) -> str:
-    k, path = job
+def _worker_stats(job: tuple[int, str, tuple | None]) -> FrameStats:
+    k, field, window = job
+    run = _worker["run"]
+    return frame_stats(run.frame(k), field, Units.of(run.attrs), window)
+
+
+def _worker_frame(job: tuple[int, str, FrameSettings]) -> str:
+    k, path, settings = job
     run, renderer = _worker["run"], _worker["renderer"]
+    if renderer is None or renderer.s != settings:
+        renderer = _worker["renderer"] = FrameRenderer(run.attrs, run.wall_position(), settings)
     return str(renderer.save(run.frame(k), path))
 
 
@@ -494,43 +536,47 @@ def render_frames(run_path, out_dir=None, *, field: str = "pressure", every: int
     """Render frames of a run to ``out_dir/frame_00000.png``...; returns the paths in order.
 
     ``out_dir`` defaults to ``renders/<scene name>/``. ``progress(done, total)`` is called
-    after each frame when given.
+    after each frame when given. With ``workers`` > 1 both the pass that fixes the colour
+    range and the drawing are spread over the worker processes.
     """
     check_field(field)
     if workers < 1:
         raise RenderError(f"--workers must be at least 1, not {workers}")
+    colour_table(cmap)                               # an unknown map fails before the scan
+    settings = FrameSettings(field=field, window=None if window is None else check_window(window),
+                             size=tuple(int(v) for v in size), vmin=vmin, vmax=vmax,
+                             cmap=cmap, dot_scale=dot_scale)
     with RunFile(run_path) as run:
         attrs, walls = run.attrs, run.wall_position()
         units = Units.of(attrs)
         if run.n_frames == 0:
             raise RenderError(f"{run.path}: the run holds no frames (output.frame_interval = 0?)")
         frames = select_frames(run.frame_times / units.time, every, at)
-        settings = FrameSettings(field=field, window=None if window is None else tuple(window),
-                                 size=tuple(int(v) for v in size), vmin=vmin, vmax=vmax,
-                                 cmap=cmap, dot_scale=dot_scale)
-        colour_table(cmap)                           # an unknown map fails before the scan
-        settings = plan_frames(run, settings, frames)
         out = Path(out_dir) if out_dir is not None else Path("renders") / str(attrs.get("name", "run"))
-        out.mkdir(parents=True, exist_ok=True)
-        jobs = [(k, str(frame_path(out, i))) for i, k in enumerate(frames)]
-        if workers == 1 or len(jobs) <= 1:
+        if workers == 1 or len(frames) <= 1:
+            settings = plan_frames(run, settings, frames)
+            out.mkdir(parents=True, exist_ok=True)
             renderer = FrameRenderer(attrs, walls, settings)
             done = []
-            for k, p in jobs:
-                done.append(renderer.save(run.frame(k), p))
+            for i, k in enumerate(frames):
+                done.append(renderer.save(run.frame(k), frame_path(out, i)))
                 if progress:
-                    progress(len(done), len(jobs))
+                    progress(len(done), len(frames))
             return done
     # Several workers, each opening the file itself. On Linux they are forked (quick to start,
-    # and nothing here holds the file or a figure open at that point); elsewhere spawned.
+    # and this process holds neither the file nor a figure open now); elsewhere spawned.
     # A worker that fails raises here (BrokenProcessPool) instead of hanging.
     method = "fork" if sys.platform.startswith("linux") else "spawn"
-    ctx = multiprocessing.get_context(method)
+    n = min(workers, len(frames))
+    chunk = max(1, min(4, len(frames) // (4 * n)))
     done = []
-    n = min(workers, len(jobs))
-    with ProcessPoolExecutor(n, mp_context=ctx, initializer=_worker_init,
-                             initargs=(str(run_path), settings)) as pool:
-        chunk = max(1, min(4, len(jobs) // (4 * n)))
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method),
+                             initializer=_worker_init, initargs=(str(run_path),)) as pool:
+        stats = list(pool.map(_worker_stats, [(k, field, settings.window) for k in frames],
+                              chunksize=max(1, len(frames) // (4 * n))))
+        settings = plan_from_stats(settings, stats, walls, units, float(attrs.get("dx", 0.0)))
+        out.mkdir(parents=True, exist_ok=True)
+        jobs = [(k, str(frame_path(out, i)), settings) for i, k in enumerate(frames)]
         for p in pool.map(_worker_frame, jobs, chunksize=chunk):
             done.append(Path(p))
             if progress:
