@@ -115,6 +115,9 @@ class RunWriter:
             ns = max(int(sample_capacity or 0), 0)
             nf = max(int(frame_capacity or 0), 0)
             def series(g, name, rows, tail, chunk, dtype, prealloc):
+                if 0 in tail:      # a scene without sensors: an empty table, never appended to
+                    g.create_dataset(name, shape=(0,) + tail, dtype=dtype)
+                    return
                 kw = {"dcpl": _preallocated()} if prealloc else {}
                 g.create_dataset(name, shape=(rows,) + tail, maxshape=(None,) + tail,
                                  chunks=(chunk,) + tuple(max(t, 1) for t in tail), dtype=dtype, **kw)

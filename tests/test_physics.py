@@ -91,3 +91,13 @@ def test_mass_is_conserved_on_the_device(ti_cpu, configs_dir):
     assert a["mass"].sum() == pytest.approx(m0, rel=1e-6)
     d = solver.check()
     assert d.non_finite == 0 and d.gone == 0 and d.behind_wall == 0
+
+
+def test_a_scene_without_sensors_runs_and_records_frames(ti_cpu, tmp_path):
+    from taichi_sph.config import loads_scene
+    from taichi_sph.simulate import run
+    scene = loads_scene('name = "bare"\n[numerics]\ndx = 0.03\n[time]\nt_end = 0.02\n')
+    summary = run(scene, tmp_path / "bare", progress=False)
+    with RunFile(summary.run_file) as r:
+        assert r.sensors().pressure.shape == (0, 0)
+        assert r.n_frames >= 2
