@@ -29,3 +29,17 @@ def test_unknown_arch_and_precision_are_refused():
         backend.init("tpu")
     with pytest.raises(backend.BackendError, match="precision"):
         backend.init("cpu", "f16")
+
+
+@pytest.mark.slow
+def test_double_precision_run(configs_dir, tmp_path):
+    out = tmp_path / "f64"
+    res = subprocess.run([sys.executable, "-m", "taichi_sph.simulate", str(configs_dir / "lobovsky_03.toml"),
+                          "--set", "numerics.dx=0.03", "--set", "time.t_end=0.05",
+                          "--set", "numerics.precision=f64", "--out", str(out), "--no-progress"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    with RunFile(out / "run.h5") as run:
+        assert run.attrs["precision"] == "f64"
+        s = run.sensors()
+    assert s.pressure.shape[0] > 10 and (s.pressure == s.pressure).all()
