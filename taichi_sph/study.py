@@ -470,6 +470,17 @@ def findings(sa: StudyAnalysis) -> list[Finding]:
     return out
 
 
+def matched_resolution(sa: StudyAnalysis, compare=()) -> list:
+    """Groups of cases (over all studies) with the same X and the same y0/dx but different A."""
+    groups: dict = {}
+    for s in [sa, *compare]:
+        for c in s.cases:
+            if c.p1.kind == "none":
+                continue
+            groups.setdefault((round(c.X, 2), int(round(c.y0 / c.dx))), {})[round(c.A, 3)] = c
+    return [(k, [v[a] for a in sorted(v)]) for k, v in sorted(groups.items()) if len(v) >= 2]
+
+
 def _spearman(x, y) -> float:
     rx = np.argsort(np.argsort(x)).astype(float)
     ry = np.argsort(np.argsort(y)).astype(float)
@@ -737,6 +748,21 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
             L.append(f"| {c.name} | {c.X:.2f} | {c.A:.2f} | "
                      + " | ".join(_fmt(o.p1.value) if o else "–" for o in others) + " | "
                      + " | ".join(_fmt(o.global_max) if o else "–" for o in others) + " |")
+        L.append("")
+    matched = matched_resolution(sa, compare)
+    if matched:
+        L.append("## Equal X at equal relative resolution\n")
+        L.append("The model has no physical viscosity and c0 scales with sqrt(g y0), so in T, X, Phi a case "
+                 "depends on y0 only through y0 / dx, the particles across the column's height. A fixed dx "
+                 "(the paper's 3 mm, and every study here) resolves A = 0.25 half as finely as A = 0.5; these "
+                 "pairs compare different A at the same X and the same y0 / dx:\n")
+        L.append("| X | y0 / dx | cases (A: Phi_1) | spread |")
+        L.append("|---|---|---|---|")
+        for (X, n), cs in matched:
+            v = np.array([c.p1.value for c in cs])
+            L.append(f"| {X:.2f} | {n} | " + ", ".join(f"A = {c.A:.2f} (dx = {c.dx * 1e3:g} mm): {c.p1.value:.3f}"
+                                                        for c in cs)
+                     + f" | {np.ptp(v) / np.mean(v):.0%} |")
         L.append("")
     L.append("## The paper's findings\n")
     L.append("| finding | verdict | evidence |")
