@@ -249,6 +249,7 @@ class CaseAnalysis:
     runup_Y: float       # highest fluid particle over the frames / y0
     tank_Y: float        # tank height / y0
     ritter_phi: float    # ritter_phase_one(X, T of the phase-one value)
+    clamp: bool = False  # the run clamped negative wall pressures (numerics.clamp_wall_pressure)
     T: np.ndarray = field(repr=False, default=None)
     Phi: np.ndarray = field(repr=False, default=None)      # filtered at tau_T
     Phi_s: np.ndarray = field(repr=False, default=None)    # and smoothed at Detector.smooth_T
@@ -282,7 +283,8 @@ class CaseAnalysis:
                 "ritter_Phi": self.ritter_phi, "global_max_Phi": self.global_max, "global_max_T": self.T_global,
                 "global_near_end": int(self.global_near_end), "global_max_Phi_tau": self.global_max_tau, "P_peak": self.P_peak, "P_peak_T": self.T_P_peak,
                 "P_peak_Y": self.Y_P_peak, "phase_two_mean_Phi": self.phase_two_mean,
-                "runup_Y": self.runup_Y, "tank_Y": self.tank_Y}
+                "runup_Y": self.runup_Y, "tank_Y": self.tank_Y,
+                "wall_clamp": int(self.clamp)}
 
 
 def downstream_group(res: post.Results) -> str:
@@ -337,8 +339,18 @@ def analyse_run(path, tau_T: float | None = None, det: Detector = Detector(), na
         global_near_end=bool(T_planned - float(T[i_g]) < END_MARGIN_T or T_last - float(T[i_g]) < END_MARGIN_T),
         P_peak=P_peak, T_P_peak=T_pp, Y_P_peak=Y_pp, phase_two_mean=two,
         runup_Y=runup, tank_Y=float(attrs.get("tank_height", math.nan)) / y0,
-        ritter_phi=ritter_phase_one(X, p1.T) if p1.kind != "none" else math.nan, T=T, Phi=Phi, Phi_s=Phs)
+        ritter_phi=ritter_phase_one(X, p1.T) if p1.kind != "none" else math.nan, clamp=_clamped(attrs),
+        T=T, Phi=Phi, Phi_s=Phs)
     return (ca, res) if keep_results else ca
+
+
+def _clamped(attrs: dict) -> bool:
+    import tomllib
+    try:
+        return bool(tomllib.loads(str(attrs.get("config_toml", ""))).get("numerics", {})
+                    .get("clamp_wall_pressure", False))
+    except tomllib.TOMLDecodeError:
+        return False
 
 
 def _runup(path: Path, y0: float) -> float:
@@ -471,14 +483,14 @@ def findings(sa: StudyAnalysis) -> list[Finding]:
 
 
 def matched_resolution(sa: StudyAnalysis, compare=()) -> list:
-    """Groups of cases (over all studies) with the same X and the same y0/dx but different A."""
+    """Groups of cases (over all studies) with the same X, y0/dx and wall clamp but different A."""
     groups: dict = {}
     for s in [sa, *compare]:
         for c in s.cases:
             if c.p1.kind == "none":
                 continue
-            groups.setdefault((round(c.X, 2), int(round(c.y0 / c.dx))), {})[round(c.A, 3)] = c
-    return [(k, [v[a] for a in sorted(v)]) for k, v in sorted(groups.items()) if len(v) >= 2]
+            groups.setdefault((round(c.X, 2), int(round(c.y0 / c.dx)), c.clamp), {})[round(c.A, 3)] = c
+    return [(k[:2], [v[a] for a in sorted(v)]) for k, v in sorted(groups.items()) if len(v) >= 2]
 
 
 def _spearman(x, y) -> float:
@@ -536,6 +548,13 @@ def _dx_text(sa: StudyAnalysis) -> str:
     return ", ".join(f"{d * 1e3:g} mm" for d in dxs)
 
 
+def _variant(sa: StudyAnalysis) -> str:
+    """'dx = 10 mm', with ', wall clamp' where the runs clamped the wall pressure."""
+    clamp = {c.clamp for c in sa.cases}
+    return f"dx = {_dx_text(sa)}" + (", wall clamp" if clamp == {True} else ", partly clamped" if True in clamp
+                                     else "")
+
+
 def figure_peak_pressure(sa: StudyAnalysis):
     """Fig. 9: the maximal first-impact pressure peak against X, with a linear fit."""
     fig, (ax,) = _figure(6.0, 4.0)
@@ -566,7 +585,7 @@ def figure_phase_one(sa: StudyAnalysis, compare: list[StudyAnalysis] = ()):
     for ax in axes:
         for other in compare:
             ax.plot([c.X for c in other.cases], [c.p1.value for c in other.cases], "x", color="0.55", ms=5,
-                    label=f"dx = {_dx_text(other)}")
+                    label=_variant(other))
         for A in sorted({c.A for c in sa.cases}):
             sel = [c for c in sa.cases if c.A == A and c.p1.kind != "none"]
             ax.plot([c.X for c in sel], [c.p1.value for c in sel], _style(A)[0], ms=7, mfc="none",
@@ -661,7 +680,7 @@ def write_fits(sa: StudyAnalysis, path: Path, compare: list[StudyAnalysis] = ())
             f = s.fit
             if f is None:
                 continue
-            w.writerow(["this study", _dx_text(s).replace(" mm", ""), f.n, PAPER_A, f"{f.b:.6g}", f"{f.k:.6g}",
+            w.writerow([_variant(s), _dx_text(s).replace(" mm", ""), f.n, PAPER_A, f"{f.b:.6g}", f"{f.k:.6g}",
                         f"{f.k_rms:.4g}", f"{f.phi0_free:.6g}", f"{f.k_free:.6g}"])
     return path
 
@@ -732,7 +751,7 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
         for s in [sa, *compare]:
             if s.fit is None:
                 continue
-            L.append(f"| this study, dx = {_dx_text(s)} | 0.805 | {s.fit.b:.3f} | {s.fit.k:.3f} | "
+            L.append(f"| {s.directory.name}: {_variant(s)} | 0.805 | {s.fit.b:.3f} | {s.fit.k:.3f} | "
                      f"{s.fit.k_rms:.3f} | {s.fit.phi0_free:.3f} | {s.fit.k_free:.3f} |")
         L.append("")
         L.append(f"{within} of {f.n} phase-one values are within {TOLERANCE:.0%} of eq. (19).\n")
@@ -740,8 +759,8 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
         L.append("## Resolution\n")
         L.append("Phase-one value and global maximum of each case at every resolution run:\n")
         heads = [sa, *compare]
-        L.append("| case | X | A | " + " | ".join(f"Phi_1 dx={_dx_text(s)}" for s in heads) + " | "
-                 + " | ".join(f"global dx={_dx_text(s)}" for s in heads) + " |")
+        L.append("| case | X | A | " + " | ".join(f"Phi_1, {_variant(s)}" for s in heads) + " | "
+                 + " | ".join(f"global, {_variant(s)}" for s in heads) + " |")
         L.append("|---|---|---|" + "---|" * (2 * len(heads)))
         for c in sorted(sa.cases, key=lambda c: (c.X, c.A)):
             others = [next((o for o in s.cases if o.name == c.name), None) for s in heads]
@@ -760,7 +779,7 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
         L.append("|---|---|---|---|")
         for (X, n), cs in matched:
             v = np.array([c.p1.value for c in cs])
-            L.append(f"| {X:.2f} | {n} | " + ", ".join(f"A = {c.A:.2f} (dx = {c.dx * 1e3:g} mm): {c.p1.value:.3f}"
+            L.append(f"| {X:.2f} | {n} | " + ", ".join(f"A = {c.A:.2f} (dx = {c.dx * 1e3:g} mm{', clamp' if c.clamp else ''}): {c.p1.value:.3f}"
                                                         for c in cs)
                      + f" | {np.ptp(v) / np.mean(v):.0%} |")
         L.append("")

@@ -71,6 +71,9 @@ file system the workers share, and every worker needs taichi_sph installed. One 
 worker thread: start workers with ``--nthreads 1`` (or give each case ``--threads`` and
 workers with as many cores).
 
+``--only CASE ...`` (glob patterns) runs a subset, e.g. a finer ``--set numerics.dx`` for some
+cases into another ``--out``; ``--list`` prints the cases, their size and what a run would do.
+
 A case that fails (bad input, unstable run, crash) is reported with its error and the others
 go on. Rerunning the same command skips finished cases (the run file's ``status`` is
 "finished" and it holds the same scene), resumes interrupted ones from their checkpoint, and
