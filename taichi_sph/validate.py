@@ -164,6 +164,7 @@ class RunRecord:
     reused: bool
     status: str
     message: str = ""
+    match: str = "exact"            # "exact": config_toml == to_toml(); "defaults": see find_reusable
 
 
 def _run_status(path: Path) -> tuple[str, str] | None:
@@ -178,42 +179,49 @@ def _run_status(path: Path) -> tuple[str, str] | None:
     return str(a.get("status", "")), str(a.get("config_toml", ""))
 
 
-def _same_scene_text(stored: str, wanted: str) -> bool:
-    """Equal resolved scenes; keys added to the defaults since the run count as their default."""
-    from .config import loads_scene, same_scene
-    if stored == wanted:
-        return True
-    try:
-        return same_scene(stored, loads_scene(wanted))
-    except Exception:  # noqa: BLE001 - an unreadable stored scene is simply not reusable
-        return False
+def find_reusable(dirs: Sequence[Path], config_toml: str, scene=None) -> tuple[Path, str] | None:
+    """(path, how) of the first ``dir/run.h5`` that finished and was computed for this scene.
 
-
-def find_reusable(dirs: Sequence[Path], config_toml: str) -> Path | None:
-    """The first ``dir/run.h5`` that finished and was computed for exactly this resolved scene."""
+    ``how`` is "exact" when its stored ``config_toml`` equals the resolved scene's TOML. With
+    ``scene`` given, a run whose stored scene differs only by keys added to defaults.toml after
+    it was made (read with today's defaults, ``config.same_scene``) is accepted as "defaults";
+    exact matches are preferred over such ones."""
+    found = []
     for d in dirs:
         st = _run_status(Path(d) / RUN_NAME)
-        if st is not None and st[0] == "finished" and _same_scene_text(st[1], config_toml):
-            return Path(d) / RUN_NAME
-    return None
+        if st is None or st[0] != "finished":
+            continue
+        if st[1] == config_toml:
+            return Path(d) / RUN_NAME, "exact"
+        if scene is not None:
+            from .config import same_scene
+            if same_scene(st[1], scene):
+                found.append((Path(d) / RUN_NAME, "defaults"))
+    return found[0] if found else None
 
 
 def ensure_run(spec: RunSpec, runs_dir: Path, *, arch: str = "cpu", threads: int | None = None,
-               log: Callable[[str], None] = print, default_dirs: bool = True) -> RunRecord:
-    """Reuse a finished run of the same resolved scene, or compute it into ``runs_dir/key``."""
-    from . import simulate
+               log: Callable[[str], None] = print, default_dirs: bool = True,
+               compute: bool = True) -> RunRecord:
+    """Reuse a finished run of the same resolved scene, or compute it into ``runs_dir/key``
+    (``compute=False``: raise FileNotFoundError instead)."""
     scene = spec.scene()
     want = scene.to_toml()
     target = Path(runs_dir) / spec.key
     dirs = [target]
     if default_dirs and not spec.overrides:
         dirs.append(REPO / "runs" / scene.name)   # where `simulate CONFIG` writes by default
-    found = find_reusable(dirs, want)
+    found = find_reusable(dirs, want, scene)
     if found is not None:
-        with RunFile(found) as run:
+        path, how = found
+        with RunFile(path) as run:
             attrs = run.attrs
-        log(f"[validate] {spec.key}: reusing {found}")
-        return RunRecord(spec, found, attrs, True, "finished")
+        log(f"[validate] {spec.key}: reusing {path}" + ("" if how == "exact" else
+                                                         " (same scene with today's defaults filled in)"))
+        return RunRecord(spec, path, attrs, True, "finished", match=how)
+    if not compute:
+        raise FileNotFoundError(f"no finished run of {spec.key} in {', '.join(map(str, dirs))}")
+    from . import simulate
     st = _run_status(target / RUN_NAME)
     why = "no run yet" if st is None else (f"status {st[0]!r}" if st[1] == want else "a different scene")
     log(f"[validate] {spec.key}: running ({why}) into {target}")
@@ -285,6 +293,57 @@ def dominant_period(T, P, window, periods=RINGING_PERIODS,
     if not sel.any():
         return float("nan"), rms
     return float(per[sel][np.argmax(power[sel])]), rms
+
+
+def spectral_peak_near(per, power, target: float, lo: float = 0.75, hi: float = 1.25) -> tuple[float, float]:
+    """(period, power) of the strongest local maximum of a spectrum with ``lo target <= period
+    <= hi target``; (NaN, 0) when there is none."""
+    per = np.asarray(per, dtype=float)
+    power = np.asarray(power, dtype=float)
+    if per.size < 3 or not math.isfinite(target):
+        return float("nan"), 0.0
+    i = np.flatnonzero((power[1:-1] >= power[:-2]) & (power[1:-1] >= power[2:])) + 1
+    i = i[(per[i] >= lo * target) & (per[i] <= hi * target)]
+    if i.size == 0:
+        return float("nan"), 0.0
+    k = i[np.argmax(power[i])]
+    return float(per[k]), float(power[k])
+
+
+@dataclass
+class C0Check:
+    """Does the ringing of the c0 run move to half its period with twice c0 (an acoustic mode)?"""
+    period_a: float        # dominant period at c0
+    power_a: float         # its power (the reference, 1)
+    rms_a: float
+    period_b_half: float   # strongest peak of the 2 c0 run near period_a / 2
+    power_b_half: float    # its power / power_a
+    power_b_same: float    # strongest power of the 2 c0 run near period_a, / power_a
+    period_b_dom: float    # dominant period of the 2 c0 run
+    rms_b: float
+    power_a_at_b_dom: float = float("nan")  # the c0 run's power near period_b_dom, / power_a
+    power_b_dom: float = float("nan")       # the 2 c0 run's power at its dominant period, / power_a
+
+    @property
+    def acoustic(self) -> bool:
+        """The 2 c0 run rings near half the period more strongly than at the old period."""
+        return math.isfinite(self.period_b_half) and self.power_b_half > self.power_b_same
+
+
+def c0_check(a: "Signals", b: "Signals") -> C0Check:
+    pa, wa, rms_a = a.ringing_spectrum()
+    pb, wb, rms_b = b.ringing_spectrum()
+    Ta, _ = a.ringing()
+    Tb, _ = b.ringing()
+    if not (pa.size and pb.size and math.isfinite(Ta)):
+        nan = float("nan")
+        return C0Check(Ta, nan, rms_a, nan, nan, nan, Tb, rms_b)
+    ref = spectral_peak_near(pa, wa, Ta, 0.99, 1.01)[1] or float(np.max(wa))
+    ph, wh = spectral_peak_near(pb, wb, Ta / 2)
+    _, ws = spectral_peak_near(pb, wb, Ta, 0.85, 1.15)
+    _, wab = spectral_peak_near(pa, wa, Tb, 0.85, 1.15)
+    _, wbb = spectral_peak_near(pb, wb, Tb, 0.99, 1.01)
+    return C0Check(Ta, ref, rms_a, ph, wh / ref, ws / ref, Tb, rms_b, wab / ref, wbb / ref)
 
 
 def settled_mean(t, p, from_fraction: float = HYDRO_SETTLED_FROM) -> np.ndarray:
@@ -620,9 +679,9 @@ def fig_signals(runs: Sequence[Signals], labels: Sequence[str], tau_T: float, pa
                             label="exp. 2.5-97.5 % (100 runs)")
             ax.plot(band["T"], band["median"], "g--", lw=1, label="exp. median")
         if s1 is not None and name == "P1":
-            ax.axhspan(s1["p2.5"], s1["p97.5"], xmin=0.0, xmax=1.0, color="tab:green", alpha=0.12,
-                       label="exp. peak 2.5-97.5 %")
-            ax.axhline(s1["median"], color="g", ls="--", lw=1, label=f"exp. peak median {s1['median']}")
+            tp = (event5 or {}).get("1", {}).get("peak_tstar") or 2.455
+            ax.errorbar([tp - 0.04], [s1["median"]], yerr=[[s1["median"] - s1["p2.5"]], [s1["p97.5"] - s1["median"]]],
+                        fmt="go", ms=5, capsize=4, label=f"exp. peak: median {s1['median']}, 2.5-97.5 %")
         if event5 is not None:
             e = event5.get(EVENT5_KEY[name])
             if e is not None:
@@ -715,6 +774,7 @@ def fig_c0(a_sig: Signals, b_sig: Signals, tau_T: float, path: Path) -> Path:
     spectrum of the ringing of P1-P3 after the impact."""
     plt = _mpl()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+    ref = None
     for sig, c in ((a_sig, "tab:blue"), (b_sig, "tab:red")):
         lab = f"c0 = {float(sig.rec.attrs.get('c0', np.nan)):.1f} m/s"
         T = sig.T
@@ -725,7 +785,8 @@ def fig_c0(a_sig: Signals, b_sig: Signals, tau_T: float, path: Path) -> Path:
         per, power, _ = sig.ringing_spectrum()
         if per.size:
             sel = (per >= RINGING_PERIODS[0]) & (per <= RINGING_PERIODS[1])
-            axes[2].plot(per[sel], power[sel] / power[sel].max(), color=c, label=lab)
+            ref = power[sel].max() if ref is None else ref
+            axes[2].plot(per[sel], power[sel] / ref, color=c, label=lab)
             pk, _ = sig.ringing()
             axes[2].axvline(pk, color=c, ls=":", lw=1)
     axes[0].set_title("P1 raw at the impact")
@@ -734,7 +795,7 @@ def fig_c0(a_sig: Signals, b_sig: Signals, tau_T: float, path: Path) -> Path:
     axes[2].set_title("spectrum of P1-P3 after the impact (fast part)")
     axes[2].set_xscale("log")
     axes[2].set_xlabel("period in T")
-    axes[2].set_ylabel("power / max")
+    axes[2].set_ylabel("power / max of the c0 run")
     for ax in axes[:2]:
         ax.set_xlabel("T")
     for ax in axes:
@@ -823,6 +884,7 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
         tau_how = f"given with --tau (the rule would give {tau_auto:g}: {tau_how})"
     ring_b = c_b.ringing()
     ring_a = c_a.ringing()
+    cc = c0_check(c_a, c_b)
 
     # ---------------------------------------------------------------- hydrostatic
     def hydro(rec: RunRecord) -> Hydro:
@@ -959,7 +1021,7 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
         rows.append([f"{n} peak (filtered)", fmt(m.peak),
                      (f"event 5: {fmt(ref_pk)}" if ref_pk is not None else
                       f"no first-impact peak (max {fmt(e.get('global_max_pstar'))} at T = {fmt(e.get('global_max_tstar'), 2)})") + extra,
-                     "P2 good, P3/P4 slightly low (Fig. 5)" if n != "P4" else "slightly low (Fig. 5)",
+                     "good agreement (Fig. 5)" if n == "P2" else "slightly low (Fig. 5)",
                      pct(rel(m.peak, ref_pk)) if ref_pk is not None else "-", "-",
                      "within 25 %" if n in ("P2", "P3") else "(no mark)",
                      mark(mk.get(n)) if n in ("P2", "P3") else "-"])
@@ -999,8 +1061,14 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
         rrows.append([s.key, f"`{s.config}`", " ".join(f"`{o}`" for o in s.overrides) or "(none)",
                       fmt(1e3 * float(a.get("dx", np.nan)), 1), a.get("n_fluid", "-"), a.get("n_wall", "-"),
                       a.get("steps", "-"), fmt(a.get("wall_time_s"), 0), rec.status + (f" ({_short(rec.message)})" if rec.message and rec.status != "finished" else ""),
-                      "reused" if rec.reused else "computed now", f"`{_rel(rec.path)}`"])
-    R.table(["key", "config", "overrides", "dx mm", "fluid", "wall", "steps", "wall s", "status", "", "run file"], rrows)
+                      ("reused" if rec.reused else "computed now") + ("" if rec.match == "exact" else " (*)"),
+                      time.strftime("%H:%M", time.gmtime(Path(rec.path).stat().st_mtime)), f"`{_rel(rec.path)}`"])
+    R.table(["key", "config", "overrides", "dx mm", "fluid", "wall", "steps", "wall s", "status", "",
+             "file written (UTC)", "run file"], rrows)
+    if any(r.match != "exact" for r in records.values()):
+        R("(*) The stored scene of this run lacks keys that were added to `defaults.toml` after it was made; read "
+          "with today's defaults it is the same scene (`config.same_scene`), so it is reused. The run file records "
+          "no code version: a run made before a solver change was made with the older code.", "")
     R(f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
       f"backend and precision of each run: {', '.join(sorted({str(r.attrs.get('arch', '?')) + '/' + str(r.attrs.get('precision', '?')) for r in records.values()}))}. "
       "The wall times were measured on a machine shared with other jobs (two cores): they are upper bounds, "
@@ -1017,18 +1085,19 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
       f"The filter's gain for a period Tp is exp(-(pi tau / Tp)^2), so tau = Tp sqrt(ln 10) / pi = 0.483 Tp. "
       f"Measured: dominant period **Tp = {fmt(ring_period, 4)}** (rms {fmt(ring_rms)} in P), hence tau_T = {tau_T:g} "
       f"({tau_how}).", "")
-    ratio = ring_b[0] / ring_a[0] if (ring_a[0] and math.isfinite(ring_a[0] * ring_b[0])) else float("nan")
-    acoustic = math.isfinite(ratio) and abs(ratio - 0.5) <= 0.1
+    acoustic = cc.acoustic
     R(f"Is that oscillation numerical? The sound speed of the weakly compressible model is the artificial "
       f"c0 = 10 sqrt(2 g y0) (14.1 in units of sqrt(g y0)); an acoustic mode of the fluid has a period "
-      f"proportional to 1/c0. The run with twice c0 ({c_b.rec.spec.label}) rings with period {fmt(ring_b[0], 4)} "
-      f"against {fmt(ring_a[0], 4)} at c0 and the same resolution: ratio **{fmt(ratio, 2)}** (an acoustic mode "
-      f"gives 0.5). "
-      + ("So it is an acoustic mode of the artificially compressible fluid: in water (c = 1480 m/s) it would ring "
-         "about 60 times faster, far beyond what the sensors resolve, and removing it removes no flow physics. "
-         if acoustic else
-         "**The ratio is not 0.5, so this run does not show the oscillation to be acoustic**; the rule then rests "
-         "only on the oscillation being much faster than the flow (see the numbers below). ")
+      f"proportional to 1/c0. At {c_a.rec.spec.label} the dominant period is {fmt(cc.period_a, 4)}; with twice c0 "
+      f"(same resolution, [the sound-speed check](#the-sound-speed-check)) the spectrum's strongest peak near half "
+      f"that period is at {fmt(cc.period_b_half, 4)} with {fmt(cc.power_b_half, 2)} of the c0 run's peak power, "
+      f"while near the old period only {fmt(cc.power_b_same, 2)} is left; the rms of the fast part falls from "
+      f"{fmt(cc.rms_a, 3)} to {fmt(cc.rms_b, 3)}. "
+      + ("So the oscillation is an acoustic mode of the artificially compressible fluid: in water (c = 1480 m/s) "
+         "it would ring about 60 times faster, far beyond what the sensors resolve, and removing it removes no "
+         "flow physics. " if acoustic else
+         "**So this check does not show the oscillation to be acoustic**; the rule then rests only on the "
+         "oscillation being much faster than the flow (see the numbers below). ")
       + f"The physical signals are slower: the measured sensor-1 peak rises in "
       f"{fmt(e1.get('rise_ms'), 1)} ms and decays in {fmt(e1.get('decay_ms'), 1)} ms (dT = "
       f"{fmt(sc.T(1e-3 * (e1.get('rise_ms') or np.nan)), 3)} and {fmt(sc.T(1e-3 * (e1.get('decay_ms') or np.nan)), 2)}), "
@@ -1040,7 +1109,9 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     ev_pk = {n: (ev5.get(EVENT5_KEY[n]) or {}).get("peak_pstar") for n in ("P2", "P3")}
     hdr = (["tau_T"] + [f"P1 peak {lab}" for lab in scan_rows]
            + [f"P1 peak T / onset {fine.rec.spec.label}", f"P2 / P3 peak {fine.rec.spec.label}",
-              "marks P1 band / P2 / P3", f"gain at Tp = {fmt(ring_period, 3)}"])
+              "marks P1 band / P2 / P3", f"P2-P4 {conv[-2].rec.spec.label} vs {fine.rec.spec.label}: max abs diff",
+              f"gain at Tp = {fmt(ring_period, 3)}"])
+    lab2 = conv[-2].rec.spec.label
     trows = []
     in_band = []
     for t in scan_tau:
@@ -1054,6 +1125,7 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
                      + [f"{fmt(mf['P1'].peak_T)} / {fmt(mf['P1'].onset)}",
                         f"{fmt(mf['P2'].peak, 2)} / {fmt(mf['P3'].peak, 2)}",
                         " / ".join("pass" if ok else "miss" for ok in (ok1, ok2, ok3)),
+                        pct(max(abs(rel(scan_rows[lab2][t][n].peak, mf[n].peak)) for n in ("P2", "P3", "P4")), 1, False),
                         fmt(float(transfer(ring_period, t)) if math.isfinite(ring_period) else np.nan, 3)])
     R.table(hdr, trows)
     first_in = next((t for t, ok in in_band if ok), None)
@@ -1178,7 +1250,10 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     R(f"![pressures H = 600 mm]({figs['p06'].name})", "")
     m6 = [f"{n} {fmt(m_l06[n].peak, 2)} @ T = {fmt(m_l06[n].peak_T)} (onset {fmt(m_l06[n].onset)})" for n in SENSORS]
     R(f"H = 600 mm (`lobovsky_06`, X = {X06:.2f}, A = 1.0), {l06.rec.spec.label} particles"
-      + ("" if not l06.rec.spec.overrides else f" (**dx = {1e3 * l06.dx:g} mm, not the paper's 3 mm**)")
+      + ("" if not l06.rec.spec.overrides else f" (quick mode: dx = {1e3 * l06.dx:g} mm)" if plan.quick else
+         f" (**dx = {1e3 * l06.dx:g} mm, not the paper's 3 mm**: run with `--l06-dx`, because the 3 mm run, "
+         f"about 46 000 particles and 90 000 steps, was too dear for the shared two-core machine in the time this "
+         f"report had)")
       + f": {'; '.join(m6)}. The reference data hold no H = 600 mm record, so this figure has no experiment on it; "
         "the paper's Fig. 6 compares with Lobovsky's H = 600 mm data, which are not in `../shared/reference/`.", "")
     R(f"![wall force]({figs['force'].name})", "")
@@ -1194,16 +1269,32 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     for lab, sig, mm, ring in ((f"{c_a.rec.spec.label}, c0 = {fmt(c_a.rec.attrs.get('c0'), 1)} m/s", c_a, m_ca, ring_a),
                                (f"{c_b.rec.spec.label}, c0 = {fmt(c_b.rec.attrs.get('c0'), 1)} m/s", c_b, m_cb, ring_b)):
         crows.append([lab, fmt(mm["P1"].peak_raw, 2), fmt(mm["P1"].peak, 2), fmt(mm["P2"].peak, 2), fmt(mm["P3"].peak, 2),
-                      fmt(mm["P1"].onset), fmt(ring[0], 4), fmt(ring[1], 3)])
-    R.table(["run", "P1 raw peak", f"P1 peak (tau_T {tau_T:g})", "P2 peak", "P3 peak", "P1 onset",
-             "ringing period", "ringing rms"], crows)
+                      fmt(mm["P1"].onset_raw), fmt(front_at(*sig.front(), [2.0])[0]), fmt(ring[0], 4), fmt(ring[1], 3)])
+    R.table(["run", "P1 raw peak", f"P1 peak (tau_T {tau_T:g})", "P2 peak", "P3 peak", "P1 onset (raw)",
+             "front X at T = 2", "dominant ringing period", "ringing rms"], crows)
+    d_on = m_cb["P1"].onset_raw - m_ca["P1"].onset_raw
+    R(f"Twice c0 also moves the arrival at the wall by dT = {d_on:+.3f} and the front at T = 2 by "
+      f"{pct(rel(front_at(*c_b.front(), [2.0])[0], front_at(*c_a.front(), [2.0])[0]))}. This is consistent with the "
+      f"Monaghan artificial viscosity of eq. (5), which scales as alpha c0 h and so doubles with c0 (a likely cause, "
+      f"not separated here: a run at 2 c0 with alpha halved would tell). The kinematics depend on the numerical "
+      f"sound speed a little too.", "")
+    R(f"Spectrum (right panel, both normalised by the c0 run's peak): the c0 run's peak at {fmt(cc.period_a, 4)}; "
+      f"the 2 c0 run's strongest peak near half of it at {fmt(cc.period_b_half, 4)} (power {fmt(cc.power_b_half, 2)}), "
+      f"near the old period {fmt(cc.power_b_same, 2)}. Verdict: "
+      + ("**acoustic** (the ringing moves to half its period)." if cc.acoustic else
+         "**not shown to be acoustic**.")
+      + (f" The 2 c0 run's strongest peak, at {fmt(cc.period_b_dom, 4)} (power {fmt(cc.power_b_dom, 2)}), is also in "
+         f"the c0 run (power {fmt(cc.power_a_at_b_dom, 2)} there): an oscillation that does not depend on c0, so not "
+         f"an acoustic mode; the chosen tau leaves {fmt(float(transfer(cc.period_b_dom, tau_T)), 2)} of its amplitude."
+         if math.isfinite(cc.period_b_dom) and abs(cc.period_b_dom / cc.period_a - 1) > 0.15
+         and cc.power_a_at_b_dom > 0.2 else ""), "")
     R("The same resolution with twice the numerical sound speed (and half the time step). A feature that scales "
       "with c0 belongs to the artificial compressibility of the model, not to the flow: an acoustic mode's period "
       "scales as 1/c0 and a water-hammer pressure rho c0 v as c0.", "")
 
     # causes
     R("## Causes of the misses, and caveats of the passes", "")
-    R(*causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c_b, m_ca, m_cb, ring_a, ring_b,
+    R(*causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c_b, m_ca, m_cb, cc,
                    tau_T, loss_exp, plan, first_in))
     R("")
     R("## Reproduce", "")
@@ -1219,6 +1310,19 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     return path
 
 
+def mark_name(key: str) -> str:
+    """Readable name of a mark key of :func:`build_report`."""
+    names = {"hydro": "hydrostatic error", "p1peak": "P1 peak", "p1onset": "P1 onset", "P2": "P2 peak",
+             "P3": "P3 peak"}
+    if key in names:
+        return names[key]
+    if key.startswith("front"):
+        return f"surge front at T = {key[5:]}"
+    if key.startswith("conv"):
+        return f"{key[4:]} convergence"
+    return key
+
+
 def c0_scaling_words(ratio: float) -> str:
     """How a quantity that changed by ``ratio`` when c0 doubled scales with c0."""
     if not math.isfinite(ratio):
@@ -1231,17 +1335,16 @@ def c0_scaling_words(ratio: float) -> str:
 
 
 def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c_b, m_ca, m_cb,
-                ring_a, ring_b, tau_T, loss_exp, plan, first_in=None) -> list[str]:
+                cc, tau_T, loss_exp, plan, first_in=None) -> list[str]:
     """One paragraph per missed mark with the numbers that show its cause, then the caveats of
     the marks that passed."""
     out = []
-    misses = [k for k, v in mk.items() if v is False]
+    misses = [mark_name(k) for k, v in mk.items() if v is False]
     out.append("Every mark passed; the caveats below say what each pass rests on." if not misses else
                f"Missed: {', '.join(misses)}. Causes first, then the caveats of the passes.")
     out.append("")
     raw_ratio = rel(m_cb["P1"].peak_raw, m_ca["P1"].peak_raw) + 1
     filt_ratio = rel(m_cb["P1"].peak, m_ca["P1"].peak) + 1
-    ring_ratio = ring_b[0] / ring_a[0] if ring_a[0] and math.isfinite(ring_a[0] * ring_b[0]) else float("nan")
     e2, e3 = (ev5.get("2") or {}).get("peak_pstar"), (ev5.get("3") or {}).get("peak_pstar")
     if mk.get("hydro") is False:
         out.append(f"- **Hydrostatic (miss)**: max |error| {pct(hc.max_err, 2, False)} at Y = {hc.worst_y / hc.H:.3f} "
@@ -1292,11 +1395,12 @@ def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c
                    + f" With twice the sound speed (at {c_a.rec.spec.label}) the raw P1 peak {c0_scaling_words(raw_ratio)}; "
                    f"the filtered one {c0_scaling_words(filt_ratio)}. The rule that sets tau is stated above and was "
                    "not adjusted to the band.")
-    if math.isfinite(ring_ratio):
-        out.append(f"- **The filter's rule assumes the ringing is numerical**: its period changes by a factor "
-                   f"{fmt(ring_ratio, 2)} when c0 doubles (0.5 for an acoustic mode of the model's fluid)"
-                   + ("." if abs(ring_ratio - 0.5) <= 0.1 else
-                      ": **not** the factor of an acoustic mode, so this check does not support the assumption."))
+    if math.isfinite(cc.period_a):
+        out.append(f"- **The filter's rule assumes the ringing is numerical.** With twice c0 the ringing of period "
+                   f"{fmt(cc.period_a, 4)} "
+                   + (f"moves to {fmt(cc.period_b_half, 4)} (half the period: an acoustic mode of the model's "
+                      "fluid), which supports the assumption." if cc.acoustic else
+                      "does **not** move to half its period, so this check does not support the assumption."))
     if all(mk.get(f"front{T}") for T in FRONT_MARK_T):
         out.append(f"- **The surge front** is ahead of Lobovsky's by {pct(front_rel[1.0])}, {pct(front_rel[1.5])}, "
                    f"{pct(front_rel[2.0])} at T = 1, 1.5, 2 (like the paper's SPH: "
@@ -1305,6 +1409,14 @@ def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c
                    f"({pct(front_rel[0.5])}; the paper's -27 %): the experiment's gate is lifted from below in "
                    "about 0.07 s, so the water first leaves as a jet under the gate driven by the full head, while "
                    "an instantaneous release starts the front from rest.")
+    if all(mk.get(f"conv{n}") for n in ("P2", "P3", "P4")):
+        out.append(f"- **Convergence passes for the filtered peaks.** The raw peaks of P2-P4 (and the lightly "
+                   f"filtered ones, tau_T = {post.DEFAULT_TAU_T:g}) differ much more between "
+                   f"{conv[-2].rec.spec.label} and {conv[-1].rec.spec.label}: "
+                   + ", ".join(f"{n} raw {fmt(m_conv[-2][n].peak_raw, 1)} vs {fmt(m_conv[-1][n].peak_raw, 1)}"
+                               for n in ("P2", "P3", "P4"))
+                   + " (see the last-but-one column of the tau table). The spikes at the impact are not converged; "
+                     "the impact load that the filter leaves is.")
     if mk.get("P2") and mk.get("P3"):
         out.append(f"- **P2 and P3** are compared with one repetition (event 5); the scatter between repetitions "
                    "is of the same order as the 25 % mark (sensor-2 band 1.77-2.03 at its peak, sensor-1 peaks "
@@ -1356,18 +1468,9 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     try:
         for spec in plan.specs:
-            if args.report_only:
-                found = find_reusable([Path(runs_dir) / spec.key] + ([REPO / "runs" / spec.scene().name]
-                                                                        if not spec.overrides else []),
-                                      spec.scene().to_toml())
-                if found is None:
-                    print(f"error: --report-only: no finished run for {spec.key}", file=sys.stderr)
-                    return 2
-                with RunFile(found) as run:
-                    records[spec.key] = RunRecord(spec, found, run.attrs, True, "finished")
-                continue
-            records[spec.key] = ensure_run(spec, Path(runs_dir), arch=args.arch, threads=args.threads)
-    except ConfigError as exc:
+            records[spec.key] = ensure_run(spec, Path(runs_dir), arch=args.arch, threads=args.threads,
+                                           compute=not args.report_only)
+    except (ConfigError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     cmd = "python tools/validate.py" + " ".join([""] + (argv if argv is not None else sys.argv[1:]))

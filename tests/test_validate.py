@@ -132,11 +132,27 @@ def test_find_reusable_needs_finished_and_the_same_scene(tmp_path):
     _run_file(b / "run.h5", "scene = 2\n", "finished")
     _run_file(c / "run.h5", "scene = 1\n", "finished")
     assert V.find_reusable([a, b], "scene = 1\n") is None       # unfinished / other scene
-    assert V.find_reusable([a, b, c], "scene = 1\n") == c / "run.h5"
+    assert V.find_reusable([a, b, c], "scene = 1\n") == (c / "run.h5", "exact")
     assert V.find_reusable([tmp_path / "none"], "scene = 1\n") is None
     (tmp_path / "d").mkdir()
     (tmp_path / "d" / "run.h5").write_bytes(b"not hdf5")
     assert V.find_reusable([tmp_path / "d"], "scene = 1\n") is None
+
+
+def test_find_reusable_accepts_a_scene_that_lacks_a_later_default_key(tmp_path):
+    from taichi_sph.config import load_scene
+    scene = load_scene(REPO / "configs" / "lobovsky_03.toml", ["numerics.dx=0.02"])
+    toml = scene.to_toml()
+    assert "check_interval = 50\n" in toml
+    older = toml.replace("check_interval = 50\n", "")           # as if the key came later
+    other = toml.replace("cfl = 0.25\n", "cfl = 0.2\n")
+    _run_file(tmp_path / "old" / "run.h5", older, "finished")
+    _run_file(tmp_path / "other" / "run.h5", other, "finished")
+    _run_file(tmp_path / "same" / "run.h5", toml, "finished")
+    dirs = [tmp_path / "other", tmp_path / "old"]
+    assert V.find_reusable(dirs, toml) is None                   # exact comparison only
+    assert V.find_reusable(dirs, toml, scene) == (tmp_path / "old" / "run.h5", "defaults")
+    assert V.find_reusable(dirs + [tmp_path / "same"], toml, scene) == (tmp_path / "same" / "run.h5", "exact")
 
 
 def test_plans_resolve_and_the_full_plan_reuses_the_default_run():
