@@ -641,7 +641,7 @@ def figure_wallmap(c: CaseAnalysis, res: post.Results):
     if math.isfinite(top):
         ax.set_ylim(0, min(c.tank_Y, max(1.0, 1.05 * top)) if math.isfinite(c.tank_Y) else max(1.0, 1.05 * top))
     ax.set_title(f"{c.name}: P(T, Y) on the wall (X = {c.X:.2f}, A = {c.A:.2f}, dx = {c.dx * 1e3:g} mm, "
-                 rf"$\tau_T$ = {c.tau_T:.3g})", fontsize=9)
+                 rf"smoothed at $\tau_T$ = {res.tau_T:.3g})", fontsize=9)
     return fig
 
 
@@ -820,7 +820,11 @@ def write_report(directory, out=Path("renders/study"), tau_T: float | None = Non
         c = next((c for c in sa.cases if abs(c.X - X) < 0.01 and abs(c.A - 0.5) < 1e-6), None)
         if c is None:
             continue
-        _, res = analyse_run(c.path, c.tau_T, name=c.name, keep_results=True)
+        # the map at the force's smoothing period: the acoustic ringing would stripe it
+        from .runfile import RunFile
+        with RunFile(c.path) as rf:
+            sc = post.Scaling.from_attrs(rf.attrs)
+        res = post.load_results(c.path, tau=sc.t_from_T(Detector().smooth_T))
         name = f"fig14_wallmap_X{X:.2f}.png"
         figs[f"Fig. 14: wall pressure P(T, Y), X = {X:.2f}, A = 0.5"] = _save(figure_wallmap(c, res), out / name).name
     write_csv(sa, out / CSV_NAME, others)
