@@ -60,11 +60,12 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         solver.step(0 if k % 5 == 0 else -1)
     _sync()
     interval = scene.sensors.interval
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(steps):
         solver.step(0 if k % interval == 0 else -1)
     _sync()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0       # CPU seconds of all threads: what other jobs cannot inflate
     n_rep = max(10, min(200, steps // 5))
     parts = {
         "neighbour grid": _timed(solver.sort, n_rep),
@@ -87,6 +88,8 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         "precision": scene.numerics.precision, "n_fluid": solver.n_fluid, "n_wall": solver.n_wall,
         "mean_neighbours": neigh, "steps": steps, "wall_s": wall, "compile_s": compile_s,
         "step_ms": wall / steps * 1e3,
+        "cpu_s": cpu, "cpu_ms_per_step": cpu / steps * 1e3,
+        "fluid_particle_steps_per_cpu_s": solver.n_fluid * steps / cpu,
         "particle_steps_per_s": n_all * steps / wall,
         "fluid_particle_steps_per_s": solver.n_fluid * steps / wall,
         "pair_interactions_per_s": solver.n_fluid * neigh * steps / wall,
@@ -105,6 +108,10 @@ def report(r: dict) -> str:
         + (f", {r['threads']} threads" if r["threads"] else "") + f", precision {r['precision']}",
         f"particles: {r['n_fluid']} fluid + {r['n_wall']} wall; mean neighbours {r['mean_neighbours']:.1f}",
         f"{r['steps']} steps in {r['wall_s']:.2f} s ({r['step_ms']:.2f} ms/step); compile + set-up {r['compile_s']:.1f} s",
+        f"CPU time {r['cpu_s']:.2f} s ({r['cpu_ms_per_step']:.2f} ms/step over all threads): "
+        f"{r['fluid_particle_steps_per_cpu_s'] / 1e6:.2f} M fluid-particle-steps per CPU second"
+        + (f", i.e. {r['fluid_particle_steps_per_cpu_s'] * r['threads'] / 1e6:.2f} M/s on {r['threads']} "
+           "otherwise idle cores if they scale perfectly" if r["threads"] else ""),
         f"particle-steps/s: {r['particle_steps_per_s'] / 1e6:.2f} M all, "
         f"{r['fluid_particle_steps_per_s'] / 1e6:.2f} M fluid; "
         f"pair interactions/s: {r['pair_interactions_per_s'] / 1e6:.1f} M",

@@ -95,9 +95,12 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=Path, default=REPO / "runs" / "validation")
     p.add_argument("--out", type=Path, default=REPO / "renders" / "tradeoff")
     p.add_argument("--tau", type=float, help="time filter tau_T (default: the validation's rule on the finest run)")
+    p.add_argument("--bench-steps", type=int, default=200,
+                   help="also time each setting with tools/benchmark.py for this many steps, one after "
+                        "another, and give its full-run time from that (0: no)")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
-    rows, sigs = [], {}
+    rows, sigs, bench = [], {}, {}
     for factor, spec in plan(a.full):
         try:
             spec.scene()
@@ -107,6 +110,9 @@ def main(argv=None) -> int:
             continue
         rec = V.ensure_run(spec, a.runs, arch=a.arch, threads=a.threads, log=print)
         sigs[spec.key] = (factor, spec, V.Signals.load(rec))
+    if a.bench_steps > 0:
+        for key, (_, spec, _) in sigs.items():
+            bench[key] = _bench(spec, a.arch, a.threads, a.bench_steps)
     finest_key = "lobovsky_03_dx2" if "lobovsky_03_dx2" in sigs else "lobovsky_03_dx3"
     finest = sigs[finest_key][2]
     tau = a.tau if a.tau else V.choose_tau(finest)[0]
@@ -119,11 +125,13 @@ def main(argv=None) -> int:
         rows.append({"factor": factor, "label": spec.label, "status": sig.rec.status,
                      "n_particles": sig.n_fluid + sig.n_wall, "steps": sig.steps,
                      "wall_time_s": sig.wall_time, "M_fluid_steps_per_s": sig.fluid_steps_per_s / 1e6,
+                     "bench_ms_per_step": bench.get(key, float("nan")),
+                     "bench_run_s": bench.get(key, float("nan")) * sig.steps / 1e3,
                      **{k: m.get(k) for k in fine_keys},
                      "err_vs_experiment": mean_abs_rel(m, exp, exp_keys),
                      "err_vs_finest": mean_abs_rel(m, ref_fine, fine_keys) if key != finest_key else 0.0})
     cols = ["factor", "label", "status", "n_particles", "steps", "wall_time_s", "M_fluid_steps_per_s",
-            *fine_keys, "err_vs_experiment", "err_vs_finest"]
+            *fine_keys, "err_vs_experiment", "err_vs_finest", "bench_ms_per_step", "bench_run_s"]
     with open(a.out / "tradeoff.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
@@ -135,6 +143,22 @@ def main(argv=None) -> int:
     return 0
 
 
+def _bench(spec, arch: str, threads: int, steps: int) -> float:
+    """ms per step of this setting from tools/benchmark.py (a fresh process, same machine)."""
+    import json
+    import subprocess
+    cmd = [sys.executable, str(REPO / "tools" / "benchmark.py"), "--config", str(V.CONFIG_DIR / spec.config),
+           "--arch", arch, "--steps", str(steps), "--json", "/dev/stdout", "--threads", str(threads)]
+    for o in spec.overrides:
+        cmd += ["--set", o]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode:
+        print(f"[tradeoff] benchmark of {spec.label} failed: {res.stderr[-300:]}")
+        return float("nan")
+    out = res.stdout
+    return float(json.loads(out[out.index("{"):out.rindex("}") + 1])["step_ms"])
+
+
 def _plot(rows, path: Path) -> None:
     plt = V._mpl()
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8), sharex=True)
@@ -144,16 +168,23 @@ def _plot(rows, path: Path) -> None:
             rs = [r for r in rows if r["factor"] == factor and "wall_time_s" in r]
             if not rs:
                 continue
-            ax[i].plot([r["wall_time_s"] for r in rs], [100 * r[which] for r in rs], style, label=factor, mfc="none")
-            for r in rs:
+            tx = [_time(r) for r in rs]
+            ax[i].plot(tx, [100 * r[which] for r in rs], style, label=factor, mfc="none")
+            for r, t in zip(rs, tx):
                 ax[i].annotate(r["label"].split(",")[0] if factor == "resolution" else r["label"].split(", ", 1)[1],
-                               (r["wall_time_s"], 100 * r[which]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+                               (t, 100 * r[which]), fontsize=6, xytext=(3, 3), textcoords="offset points")
         ax[i].set_xscale("log")
-        ax[i].set_xlabel("wall time on 2 CPU cores, s")
+        ax[i].set_xlabel("run time on 2 CPU cores, s (from the benchmark)")
         ax[i].set_ylabel("mean |relative error|, %")
         ax[i].set_title("against the experiment" if i == 0 else "against the finest run")
         ax[i].legend()
     V.save_png(fig, path)
+
+
+def _time(r) -> float:
+    """The benchmark's full-run time where measured, else the run's own wall time."""
+    t = r.get("bench_run_s", float("nan"))
+    return t if math.isfinite(t) else r["wall_time_s"]
 
 
 def _report(rows, cols, tau, exp, finest_key, path: Path) -> None:
@@ -164,15 +195,20 @@ def _report(rows, cols, tau, exp, finest_key, path: Path) -> None:
              "T = 1, 1.5, 2 against the experiment, and of P1-P4 and the front against the finest run "
              "(`%s`)." % (tau, finest_key), "",
              "![wall time against error](tradeoff.png)", "",
-             "| run | status | particles | steps | wall s | M fluid-steps/s | P1 | P2 | P3 | P4 | X(1) | X(1.5) | X(2) | err vs exp | err vs finest |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "Two times per run: *run wall s* is what the run itself took on this shared machine (often "
+             "with other jobs on the same two cores, so it overstates the cost), *bench s* is the "
+             "benchmark's ms per step for that setting, measured one setting after another in one "
+             "session, times the run's steps: the figure to compare.", "",
+             "| run | status | particles | steps | run wall s | bench ms/step | bench s | P1 | P2 | P3 | P4 | X(1) | X(1.5) | X(2) | err vs exp | err vs finest |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "wall_time_s" not in r:
-            lines.append(f"| {r['label']} | {r['status'][:60]} |" + " - |" * 13)
+            lines.append(f"| {r['label']} | {r['status'][:60]} |" + " - |" * 14)
             continue
         f = V.fmt
         lines.append(f"| {r['label']} | {r['status']} | {r['n_particles']} | {r['steps']} | {r['wall_time_s']:.0f} | "
-                     f"{r['M_fluid_steps_per_s']:.2f} | " + " | ".join(f(r[k], 2) for k in cols[7:14])
+                     f"{f(r['bench_ms_per_step'], 2)} | {f(r['bench_run_s'], 0)} | "
+                     + " | ".join(f(r[k], 2) for k in cols[7:14])
                      + f" | {100 * r['err_vs_experiment']:.1f} % | {100 * r['err_vs_finest']:.1f} % |")
     lines += ["", "Experiment: P1 %.2f (median of 100 repetitions), P2 %.2f, P3 %.2f (event 5), X(1) %.3f, "
               "X(1.5) %.3f, X(2) %.3f (Table 1)." % (exp["P1"], exp["P2"], exp["P3"], exp["X(1)"],
