@@ -201,6 +201,24 @@ def tension_artefact_T(T, P, det: "Detector" = None) -> float:
     return max(float(T[0]), float(T[bad[0]]) - 2.0 * det.smooth_T)
 
 
+def one_layer_floor(X: float, T: float, dx_y0: float) -> float:
+    """The force of the thinnest layer SPH can carry, one particle (dx) thick, arriving at
+    Ritter's speed U = 2 (1 + X/T) / 3: Phi = 2 U^2 (dx/y0) + (dx/y0)^2. Where Ritter's depth
+    at the wall, (2 - X/T)^2 / 9, is below dx/y0, the simulated phase-one force cannot fall
+    much below this."""
+    if not (T > 0):
+        return math.nan
+    U = 2.0 * (1.0 + min(X / T, 2.0)) / 3.0
+    return 2.0 * U * U * dx_y0 + dx_y0 * dx_y0
+
+
+def ritter_depth(X: float, T: float) -> float:
+    """Ritter's depth at X (from the gate) at T, in y0: (2 - X/T)^2 / 9 (0 ahead of the front)."""
+    if not (T > 0) or X / T >= 2.0:
+        return 0.0
+    return (2.0 - X / T) ** 2 / 9.0
+
+
 def analysis_tau_T(dx: float, y0: float) -> float:
     """Smoothing period of eq. (15) in T units for this resolution (module docstring)."""
     return TAU_PER_DX * dx / y0
@@ -250,6 +268,8 @@ class CaseAnalysis:
     tank_Y: float        # tank height / y0
     ritter_phi: float    # ritter_phase_one(X, T of the phase-one value)
     clamp: bool = False  # the run clamped negative wall pressures (numerics.clamp_wall_pressure)
+    floor_phi: float = math.nan   # one_layer_floor(X, T_1, dx/y0)
+    ritter_H: float = math.nan    # Ritter's depth at the wall at T_1, in y0
     T: np.ndarray = field(repr=False, default=None)
     Phi: np.ndarray = field(repr=False, default=None)      # filtered at tau_T
     Phi_s: np.ndarray = field(repr=False, default=None)    # and smoothed at Detector.smooth_T
@@ -280,7 +300,8 @@ class CaseAnalysis:
                 "phase_one_kind": self.p1.kind, "phase_one_Phi": self.p1.value,
                 "phase_one_Phi_tau": self.p1.value_raw, "phase_one_T": self.p1.T,
                 "paper_Phi_eq19": self.paper_phi, "rel_to_paper": self.rel_paper, "k_case": self.k,
-                "ritter_Phi": self.ritter_phi, "global_max_Phi": self.global_max, "global_max_T": self.T_global,
+                "ritter_Phi": self.ritter_phi, "ritter_H": self.ritter_H, "dx_over_y0": self.dx / self.y0,
+                "one_layer_floor_Phi": self.floor_phi, "global_max_Phi": self.global_max, "global_max_T": self.T_global,
                 "global_near_end": int(self.global_near_end), "global_max_Phi_tau": self.global_max_tau, "P_peak": self.P_peak, "P_peak_T": self.T_P_peak,
                 "P_peak_Y": self.Y_P_peak, "phase_two_mean_Phi": self.phase_two_mean,
                 "runup_Y": self.runup_Y, "tank_Y": self.tank_Y,
@@ -340,6 +361,8 @@ def analyse_run(path, tau_T: float | None = None, det: Detector = Detector(), na
         P_peak=P_peak, T_P_peak=T_pp, Y_P_peak=Y_pp, phase_two_mean=two,
         runup_Y=runup, tank_Y=float(attrs.get("tank_height", math.nan)) / y0,
         ritter_phi=ritter_phase_one(X, p1.T) if p1.kind != "none" else math.nan, clamp=_clamped(attrs),
+        floor_phi=one_layer_floor(X, p1.T, dx / y0) if p1.kind != "none" else math.nan,
+        ritter_H=ritter_depth(X, p1.T) if p1.kind != "none" else math.nan,
         T=T, Phi=Phi, Phi_s=Phs)
     return (ca, res) if keep_results else ca
 
@@ -722,18 +745,22 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
              f"from {IMPACT_T[0]:g} before to {IMPACT_T[1]:g} after the onset. Phase two: the mean Phi_s over "
              f"T_onset + {PHASE_TWO_T[0]:g} ... {PHASE_TWO_T[1]:g}.")
     L.append("* X / onset: the surge's mean speed from the gate to the wall in sqrt(g y0) (Ritter's front: 2).")
+    L.append("* One-layer floor: 2 U^2 (dx/y0) + (dx/y0)^2, the same for a layer one particle thick (the "
+             "thinnest SPH can carry); Ritter H / (dx/y0): Ritter's depth at the wall in particles.")
     L.append("* Ritter: 2 U^2 H + H^2 of Ritter's dry-bed wave at the wall at the phase-one time "
              "(momentum flux plus hydrostatic force of the arriving surge; an explanation, not a fit).\n")
     L.append("## Results\n")
     L.append("| case | X | A | status | valid to T | onset T | X / onset | phase one | Phi_1 | T_1 | eq. (19) | "
-             "rel. | Ritter | global max | T_g | P_peak | Y_peak | phase two | run-up Y / tank Y |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+             "rel. | Ritter | Ritter H / (dx/y0) | one-layer floor | global max | T_g | P_peak | Y_peak | "
+             "phase two | run-up Y / tank Y |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for c in sorted(sa.cases, key=lambda c: (c.X, c.A)):
         L.append(f"| {c.name} | {c.X:.2f} | {c.A:.2f} | {c.status} | {c.T_end:.2f} of {c.T_planned:.2f} | "
                  f"{_fmt(c.p1.T_onset, '.2f')} | "
                  f"{_fmt(c.front_speed, '.2f')} | {c.p1.kind} | "
                  f"{_fmt(c.p1.value)} | {_fmt(c.p1.T, '.2f')} | {c.paper_phi:.3f} | {_fmt(c.rel_paper, '+.0%')} | "
-                 f"{_fmt(c.ritter_phi)} | {_fmt(c.global_max)}{'*' if c.global_near_end else ''} | "
+                 f"{_fmt(c.ritter_phi)} | {_fmt(c.ritter_H * c.y0 / c.dx, '.2f')} | {_fmt(c.floor_phi)} | "
+                 f"{_fmt(c.global_max)}{'*' if c.global_near_end else ''} | "
                  f"{_fmt(c.T_global, '.2f')} | {_fmt(c.P_peak, '.2f')} | {_fmt(c.Y_P_peak, '.2f')} | "
                  f"{_fmt(c.phase_two_mean)} | {_fmt(c.runup_Y, '.1f')} / {c.tank_Y:.1f} |")
     L.append("")

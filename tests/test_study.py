@@ -94,6 +94,12 @@ def test_tau_rule_and_ritter_estimate():
     assert study.ritter_phase_one(5.0, 2.0) == 0.0                         # ahead of Ritter's front
     v = [study.ritter_phase_one(X, X / 2 + 1.0) for X in (1, 2, 4, 8, 16)]
     assert all(a > b for a, b in zip(v, v[1:]))
+    # Ritter's estimate is 2 U^2 H + H^2 with his depth; the floor puts one particle in place of H
+    H, U = study.ritter_depth(3.0, 2.0), 2 * (1 + 1.5) / 3
+    assert H == pytest.approx(0.25 / 9)
+    assert study.ritter_phase_one(3.0, 2.0) == pytest.approx(2 * U * U * H + H * H)
+    assert study.one_layer_floor(3.0, 2.0, H) == pytest.approx(study.ritter_phase_one(3.0, 2.0))
+    assert study.one_layer_floor(3.0, 2.0, 0.1) > study.one_layer_floor(3.0, 2.0, 0.05)
 
 
 # ----------------------------------------------------------------------------- synthetic study
