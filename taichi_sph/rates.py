@@ -14,14 +14,23 @@ nd = ti.types.ndarray()
 
 
 @ti.kernel
-def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv: nd, drho: nd,
+def pair_terms(rho: nd, p: nd, mass: nd, vol: nd, p_rho2: nd):
+    """Per-particle factors of the pair sums, computed once: V_j = m_j / rho_j, p_j / rho_j^2."""
+    for i in range(rho.shape[0]):
+        r = rho[i]
+        vol[i] = mass[i] / r
+        p_rho2[i] = p[i] / (r * r)
+
+
+@ti.kernel
+def fluid_rates(x: nd, v: nd, rho: nd, vol: nd, p_rho2: nd, mass: nd, kind: nd, start: nd, dv: nd, drho: nd,
                 x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
                 h: float, support2: float, inv_h2: float, norm: float, table: nd, tab_scale: float,
                 alpha: float, alpha_wall: float, c0: float, eps_h2: float, gravity: float):
     for i in range(x.shape[0]):
         if kind[i] == FLUID:
             xi, vi, rhoi = x[i], v[i], rho[i]
-            p_over_rho2_i = p[i] / (rhoi * rhoi)
+            p_rho2_i = p_rho2[i]
             acc = ti.Vector([0.0, -gravity])          # f_i: gravity
             div = 0.0
             for dy in ti.static(range(-sub, sub + 1)):
@@ -33,12 +42,10 @@ def fluid_rates(x: nd, v: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd, dv:
                         w = kernel_w_tab(r2, tab_scale, table, norm)
                         dw = kernel_grad_factor(w, inv_h2) * x_ij
                         v_ij = vi - v[j]
-                        rhoj = rho[j]
-                        mj = mass[j]
-                        div += mj / rhoj * v_ij.dot(dw)                       # eq. (2)
+                        div += vol[j] * v_ij.dot(dw)                            # eq. (2)
                         a = alpha if kind[j] == FLUID else alpha_wall          # ten times weaker at walls
-                        pi_ij = artificial_viscosity(v_ij, x_ij, r2, 0.5 * (rhoi + rhoj), a, c0, h, eps_h2)
-                        acc -= mj * (p_over_rho2_i + p[j] / (rhoj * rhoj) + pi_ij) * dw  # eq. (3)
+                        pi_ij = artificial_viscosity(v_ij, x_ij, r2, 0.5 * (rhoi + rho[j]), a, c0, h, eps_h2)
+                        acc -= mass[j] * (p_rho2_i + p_rho2[j] + pi_ij) * dw  # eq. (3)
             dv[i] = acc
             drho[i] = rhoi * div
 

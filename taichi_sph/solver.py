@@ -32,7 +32,7 @@ STATE_FIELDS = STATE_VEC + STATE_SCALAR + STATE_INT
 # A fluid particle centre more than this x dx past a wall's inner face counts as behind the
 # wall (the first dummy layer's centres sit dx/2 behind the face).
 BEHIND_WALL_TOLERANCE = 0.25
-GRID_SUBDIVISION = 1      # grid cells per kernel support radius (see grid.py and tools/benchmark.py)
+GRID_SUBDIVISION = 3      # grid cells per kernel support radius: cells of h, 7 x 7 stencil (7 % faster than 3 x 3 cells of 3h, tools/benchmark.py)
 
 
 class State:
@@ -164,6 +164,8 @@ class Solver:
         self.dv = ti.Vector.ndarray(2, self.real, shape=self.n)
         self.drho = ti.ndarray(self.real, shape=self.n)
         self.rho_tmp = ti.ndarray(self.real, shape=self.n)
+        self.vol = ti.ndarray(self.real, shape=self.n)        # m/rho and p/rho^2, per step
+        self.p_rho2 = ti.ndarray(self.real, shape=self.n)
         table = kernel_table_np()
         self.table = ti.ndarray(self.real, shape=len(table))
         self.table.from_numpy(table.astype(self.np_real))
@@ -222,7 +224,8 @@ class Solver:
 
     def compute_rates(self) -> None:
         s, q = self.s, self.prm
-        rates.fluid_rates(s.x, s.v, s.rho, s.p, s.mass, s.kind, self.grid.start, self.dv, self.drho,
+        rates.pair_terms(s.rho, s.p, s.mass, self.vol, self.p_rho2)
+        rates.fluid_rates(s.x, s.v, s.rho, self.vol, self.p_rho2, s.mass, s.kind, self.grid.start, self.dv, self.drho,
                           *self._grid_args(), q.h, q.support2, q.inv_h2, q.norm, self.table, q.tab_scale,
                           q.alpha, q.alpha_wall,
                           q.c0, q.eps_h2, q.gravity)
