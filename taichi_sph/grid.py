@@ -68,8 +68,8 @@ def count_cells(x: ti.types.ndarray(), kind: ti.types.ndarray(), cell_of: ti.typ
                 rank: ti.types.ndarray(), count: ti.types.ndarray(), n_out: ti.types.ndarray(),
                 x0: float, y0: float, inv_cell: float, ncx: ti.i32,
                 xmin: float, xmax: float, ymin: float, ymax: float):
-    for c in range(count.shape[0]):
-        count[c] = 0
+    """Cell of every particle and its slot in the cell; ``count`` must start at zero (the scan
+    leaves it so)."""
     for i in range(x.shape[0]):
         parked = count.shape[0] - 1
         c = parked
@@ -90,13 +90,12 @@ def count_cells(x: ti.types.ndarray(), kind: ti.types.ndarray(), cell_of: ti.typ
 @ti.kernel
 def exclusive_scan(count: ti.types.ndarray(), start: ti.types.ndarray(), row_sum: ti.types.ndarray(),
                    ncx: ti.i32, ncy: ti.i32):
-    """start[c] = sum of count[:c] for c in 0..ncells+1 (the parked bucket is the last cell)."""
-    for r in range(ncy):                       # each row by one thread
+    """start[c] = sum of count[:c] for c in 0..ncells+1 (the parked bucket is the last cell);
+    count is reset to zero on the way, ready for the next step."""
+    for r in range(ncy):                       # the total of each row, one thread a row
         s = 0
         for cx in range(ncx):
-            c = r * ncx + cx
-            start[c] = s
-            s += count[c]
+            s += count[r * ncx + cx]
         row_sum[r] = s
     ti.loop_config(serialize=True)
     for _ in range(1):                         # the row offsets, serially (ncy is small)
@@ -108,8 +107,14 @@ def exclusive_scan(count: ti.types.ndarray(), start: ti.types.ndarray(), row_sum
         ncells = ncx * ncy
         start[ncells] = s                      # the parked bucket begins after the last cell
         start[ncells + 1] = s + count[ncells]
-    for c in range(ncx * ncy):
-        start[c] += row_sum[c // ncx]
+        count[ncells] = 0
+    for r in range(ncy):                       # each row's starts from its offset
+        s = row_sum[r]
+        for cx in range(ncx):
+            c = r * ncx + cx
+            start[c] = s
+            s += count[c]
+            count[c] = 0
 
 
 @ti.kernel
@@ -147,6 +152,7 @@ class Grid:
         self.n = n
         nc = spec.ncells
         self.count = ti.ndarray(ti.i32, nc + 1)
+        self.count.fill(0)
         self.start = ti.ndarray(ti.i32, nc + 2)
         self.row_sum = ti.ndarray(ti.i32, spec.ncy)
         self.cell_of = ti.ndarray(ti.i32, n)
@@ -169,7 +175,8 @@ class Grid:
 
     # host-side helpers (tests, diagnostics)
     def occupancy(self) -> dict:
-        count = self.count.to_numpy()[:-1]
+        start = self.start.to_numpy()
+        count = start[1:self.spec.ncells + 1] - start[:self.spec.ncells]
         used = count[count > 0]
         return {"cells": self.spec.ncells, "grid": (self.spec.ncx, self.spec.ncy),
                 "occupied": int(len(used)), "max_per_cell": int(count.max(initial=0)),

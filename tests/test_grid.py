@@ -62,11 +62,14 @@ def test_scan_counts_with_empty_cells(ti_cpu):
     domain = Domain(0.0, 1.0, 0.0, 1.0)
     x = np.array([[0.05, 0.05]] * 5 + [[0.95, 0.95]] * 3, dtype=float)
     pairs, dest, start, grid, _ = _grid_pairs(x, radius, domain)
-    count = grid.count.to_numpy()
-    nc = grid.spec.ncells
-    assert count.sum() == 8 and (count > 0).sum() == 2
-    np.testing.assert_array_equal(start[1:nc + 1] - start[:nc], count[:nc])
-    assert start[0] == 0 and start[nc] == 8
+    sp = grid.spec
+    nc = sp.ncells
+    cells = (np.floor((x[:, 1] - sp.y0) / sp.cell) * sp.ncx + np.floor((x[:, 0] - sp.x0) / sp.cell)).astype(int)
+    count = np.bincount(cells, minlength=nc)
+    np.testing.assert_array_equal(start[1:nc + 1] - start[:nc], count)
+    assert start[0] == 0 and start[nc] == 8 and (count > 0).sum() == 2
+    assert grid.occupancy()["occupied"] == 2 and grid.occupancy()["max_per_cell"] == 5
+    assert not grid.count.to_numpy().any()          # left at zero for the next build
     assert len(pairs) == 5 * 4 // 2 + 3 * 2 // 2
 
 
