@@ -19,7 +19,8 @@ wall pressure are set by the numerical sound speed.
 
 A run is reused when its directory holds a ``run.h5`` whose status is "finished" and whose
 ``config_toml`` attribute equals the resolved scene (``Scene.to_toml()``); otherwise it is
-(re)run with ``overwrite``. The full runs go to ``runs/validation/<key>/``, except that a
+(re)run with ``overwrite``; a run of the same scene that went unstable is reused as well
+(``--rerun-unstable`` recomputes it), and the report says where a record ends. The full runs go to ``runs/validation/<key>/``, except that a
 scene run without overrides is also looked for where ``simulate`` puts it by default
 (``runs/<scene name>/``). ``--quick`` runs coarse, short versions of the same into
 ``runs/validation_quick/`` and writes to ``renders/tmp/validation_quick/`` (a test runs it).
@@ -179,8 +180,10 @@ def _run_status(path: Path) -> tuple[str, str] | None:
     return str(a.get("status", "")), str(a.get("config_toml", ""))
 
 
-def find_reusable(dirs: Sequence[Path], config_toml: str, scene=None) -> tuple[Path, str] | None:
-    """(path, how) of the first ``dir/run.h5`` that finished and was computed for this scene.
+def find_reusable(dirs: Sequence[Path], config_toml: str, scene=None,
+                  statuses: Sequence[str] = ("finished",)) -> tuple[Path, str] | None:
+    """(path, how) of the first ``dir/run.h5`` whose status is one of ``statuses`` (default:
+    finished) and that was computed for this scene.
 
     ``how`` is "exact" when its stored ``config_toml`` equals the resolved scene's TOML. With
     ``scene`` given, a run whose stored scene differs only by keys added to defaults.toml after
@@ -189,7 +192,7 @@ def find_reusable(dirs: Sequence[Path], config_toml: str, scene=None) -> tuple[P
     found = []
     for d in dirs:
         st = _run_status(Path(d) / RUN_NAME)
-        if st is None or st[0] != "finished":
+        if st is None or st[0] not in statuses:
             continue
         if st[1] == config_toml:
             return Path(d) / RUN_NAME, "exact"
@@ -202,23 +205,28 @@ def find_reusable(dirs: Sequence[Path], config_toml: str, scene=None) -> tuple[P
 
 def ensure_run(spec: RunSpec, runs_dir: Path, *, arch: str = "cpu", threads: int | None = None,
                log: Callable[[str], None] = print, default_dirs: bool = True,
-               compute: bool = True) -> RunRecord:
+               compute: bool = True, reuse_unstable: bool = False) -> RunRecord:
     """Reuse a finished run of the same resolved scene, or compute it into ``runs_dir/key``
-    (``compute=False``: raise FileNotFoundError instead)."""
+    (``compute=False``: raise FileNotFoundError instead). ``reuse_unstable``: a run of the same
+    scene that went unstable is reused too (with the same code it would blow up again; its
+    record up to the blow-up is analysed and the report says so)."""
     scene = spec.scene()
     want = scene.to_toml()
     target = Path(runs_dir) / spec.key
     dirs = [target]
     if default_dirs and not spec.overrides:
         dirs.append(REPO / "runs" / scene.name)   # where `simulate CONFIG` writes by default
-    found = find_reusable(dirs, want, scene)
+    found = find_reusable(dirs, want, scene, ("finished", "unstable") if reuse_unstable else ("finished",))
     if found is not None:
         path, how = found
         with RunFile(path) as run:
             attrs = run.attrs
+        status = str(attrs.get("status", "finished"))
         log(f"[validate] {spec.key}: reusing {path}" + ("" if how == "exact" else
-                                                         " (same scene with today's defaults filled in)"))
-        return RunRecord(spec, path, attrs, True, "finished", match=how)
+                                                         " (same scene with today's defaults filled in)")
+            + ("" if status == "finished" else f" (status {status})"))
+        return RunRecord(spec, path, attrs, True, status, str(attrs.get("message", "")) if status != "finished"
+                         else "", match=how)
     if not compute:
         raise FileNotFoundError(f"no finished run of {spec.key} in {', '.join(map(str, dirs))}")
     from . import simulate
@@ -479,6 +487,15 @@ def fmt(x, nd: int = 3) -> str:
     if not math.isfinite(x):
         return "-"
     return f"{x:.{nd}f}"
+
+
+def dt_fmt(a, b) -> str:
+    """a - b with sign and three decimals, "-" when either is missing."""
+    try:
+        d = float(a) - float(b)
+    except (TypeError, ValueError):
+        return "-"
+    return f"{d:+.3f}" if math.isfinite(d) else "-"
 
 
 def pct(x, nd: int = 1, sign: bool = True) -> str:
@@ -994,7 +1011,8 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     rows = []
     rows.append(["hydrostatic: max abs error below the top tenth, corrected sensors", pct(hc.max_err, 2, False),
                  "0 (rho g (H - y))", "about 5 % near the bed", "-", "-", "<= 3 %", mark(mk["hydro"])])
-    rows.append(["hydrostatic: bed sensor error, uncorrected eq. (14)", pct(hu.err[0], 2),
+    rows.append(["hydrostatic: bed sensor error, uncorrected eq. (14)",
+                 f"{pct(hu.err[0], 2)} ({pct(hu.err[0] - hc.err[0], 2)} against the corrected reading)",
                  "0", "about 5 % (low)", "-", "-", "(shows the bias)", "-"])
     rows.append(["hydrostatic: wall force Phi (time mean), corrected", fmt(hc.Phi, 4), "1", "-",
                  pct(rel(hc.Phi, 1.0), 2), "-", "-", "-"])
@@ -1004,13 +1022,13 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
                      "within 10 %" if T in FRONT_MARK_T else "(no mark)",
                      mark(mk.get(f"front{T}")) if T in FRONT_MARK_T else "-"])
     rows.append(["P1 peak (filtered)", fmt(p1.peak), f"median {s1['median']} (band {s1['p2.5']}-{s1['p97.5']}); "
-                 f"event 5: {fmt(e1.get('peak_pstar'))}", "over-predicted (Fig. 5)", pct(rel(p1.peak, s1['median'])),
+                 f"event 5: {fmt(e1.get('peak_pstar'))}; % vs the median", "over-predicted (Fig. 5)", pct(rel(p1.peak, s1['median'])),
                  "-", f"in {s1['p2.5']}-{s1['p97.5']}", mark(mk["p1peak"])])
     rows.append(["P1 onset T (filtered; raw)", f"{fmt(p1.onset)}; {fmt(p1.onset_raw)}", fmt(on_ref),
                  "captured well (Fig. 5)", f"{p1.onset - on_ref:+.3f} (in T)" if math.isfinite(p1.onset - on_ref) else "-",
                  "-", "within 0.15", mark(mk["p1onset"])])
     rows.append(["P1 peak T (filtered)", fmt(p1.peak_T), fmt(e1.get("peak_tstar")), "-",
-                 f"{p1.peak_T - (e1.get('peak_tstar') or np.nan):+.3f} (in T)", "-", "-", "-"])
+                 f"{dt_fmt(p1.peak_T, e1.get('peak_tstar'))} (in T)", "-", "-", "-"])
     for n in ("P2", "P3", "P4"):
         e = ev5.get(EVENT5_KEY[n], {})
         m = m_fine[n]
@@ -1027,8 +1045,8 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
                      mark(mk.get(n)) if n in ("P2", "P3") else "-"])
         rows.append([f"{n} onset T / peak T (filtered)", f"{fmt(m.onset)} / {fmt(m.peak_T)}",
                      f"{fmt(e.get('onset_tstar'))} / {fmt(e.get('peak_tstar'))}", "-",
-                     f"{m.onset - (e.get('onset_tstar') or np.nan):+.3f} / "
-                     f"{m.peak_T - (e.get('peak_tstar') or np.nan):+.3f} (in T)", "-", "-", "-"])
+                     f"{dt_fmt(m.onset, e.get('onset_tstar'))} / {dt_fmt(m.peak_T, e.get('peak_tstar'))} (in T)",
+                     "-", "-", "-"])
     for n in ("P2", "P3", "P4"):
         rows.append([f"convergence: {n} peak, {conv[-2].rec.spec.label} vs {conv[-1].rec.spec.label}",
                      f"{fmt(m_conv[-2][n].peak)} vs {fmt(m_conv[-1][n].peak)}", "-", "\"very similar\" (Fig. 2)",
@@ -1077,8 +1095,8 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     # tau
     R("## The time filter (eq. 15): choice of tau", "")
     R(f"![P1 peak against tau]({figs['tau'].name})", "")
-    R(f"The paper does not give its smoothing period. Ours is chosen by a rule, from the finest H = 300 mm run, "
-      f"before comparing with the experiment: **tau leaves {TAU_ATTENUATION:g} of the amplitude of the dominant "
+    R(f"The paper does not give its smoothing period. Ours is set by a rule that uses only the SPH signals of the "
+      f"finest H = 300 mm run (their own noise), not the experiment: **tau leaves {TAU_ATTENUATION:g} of the amplitude of the dominant "
       f"oscillation of the raw sensors P1-P3 in the quasi-steady phase after the first impact** "
       f"(T_arrival {RINGING_WINDOW[0]:+g} to {RINGING_WINDOW[1]:+g}, i.e. T = {fine.T_arrival + RINGING_WINDOW[0]:.2f}-"
       f"{fine.T_arrival + RINGING_WINDOW[1]:.2f}, after removing the slow part with tau_T = {RINGING_HIGHPASS_TAU_T:g}). "
@@ -1135,8 +1153,8 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
       f"particle-scale noise) leaves P1 = {fmt(scan_rows[fine.rec.spec.label][post.DEFAULT_TAU_T]['P1'].peak, 2)}. "
       + (f"**The P1 mark is therefore conditional on the filter**: at {fine.rec.spec.label} the filtered P1 peak "
          f"enters the experimental band only from tau_T = {first_in:g} of this scan on; with a lighter filter it "
-         f"misses. The rule above was not adjusted to the band, but a reader should know that the pass rests on "
-         f"tau." if first_in is not None and first_in > 0 else
+         f"misses. The rule uses no experimental number, but it was written after this sensitivity had been "
+         f"seen, so a reader should weigh the P1 pass with this table in view." if first_in is not None and first_in > 0 else
          "No tau of the scan puts the P1 peak in the band." if first_in is None else ""), "")
 
     # 1 hydrostatic
@@ -1150,7 +1168,7 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     R("**The hydrostatic correction.** Eq. (14) averages the pressures of the fluid particles within the "
       "kernel support of the sensor, p_S = sum p_j W_Sj / sum W_Sj. A sensor near the bed has fluid only above "
       "and beside it (none below: the bed is there), so its neighbours are on average shallower than the sensor "
-      "and it reads low: this is the ~5 % bias of the paper's Fig. 3. With `sensors.hydrostatic_correction = "
+      "and it reads low: this is the bias the paper's Fig. 3 shows (about 5 % there). With `sensors.hydrostatic_correction = "
       "true` (the default) each particle's pressure is first carried to the sensor's height with the "
       "hydrostatic gradient, p_j + rho_j g (y_j - y_S), exactly as eq. (7) does for the dummy wall particles "
       "(`taichi_sph/sensors.py`). In a fluid at rest this makes every term equal to the pressure at the sensor, "
@@ -1232,8 +1250,10 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
       f"tables are not shifted (the marks compare absolute times, as the paper does). In the figure the SPH "
       f"traces are shifted by dT = {dT_align:+.3f} so that the SPH P1 onset (first raw P > {ONSET_THRESHOLD}) "
       f"falls on the measured one (T = {fmt(on_ref)}), as the reference README advises for comparing traces; "
-      f"the shift is small, so the lifting gate and the instantaneous release reach the wall at nearly the same "
-      f"T. Grey: the raw SPH signal (clipped by the axis). Stars: the event-5 repetition's peaks; dotted lines: "
+      + (f"the shift is small: the lifting gate and the instantaneous release reach the wall at nearly the same T "
+         f"(the SPH front is slower at first and faster later than the experiment's, section 3). "
+         if abs(dT_align) < 0.05 else f"the shift is not small: the arrival differs by {abs(dT_align):.3f} in T. ")
+      + f"Grey: the raw SPH signal (clipped by the axis). Stars: the event-5 repetition's peaks; dotted lines: "
       f"its onsets; green: the sensor-2 2.5/50/97.5 % band over 100 repetitions and the sensor-1 peak band.", "")
     prow = []
     for n in SENSORS:
@@ -1256,6 +1276,24 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
          f"report had)")
       + f": {'; '.join(m6)}. The reference data hold no H = 600 mm record, so this figure has no experiment on it; "
         "the paper's Fig. 6 compares with Lobovsky's H = 600 mm data, which are not in `../shared/reference/`.", "")
+    if l06.rec.status != "finished":
+        a6 = l06.rec.attrs
+        T_stop = float(l06.T[-1]) if l06.T.size else float("nan")
+        covered = math.isfinite(l06.T_arrival) and l06.window[1] is not None and l06.window[1] < T_stop
+        apex = float("nan")
+        with RunFile(l06.rec.path) as run:
+            if run.n_frames:
+                fr = run.frame(-1)
+                y, vy = fr["position"][:, 1], fr["velocity"][:, 1]
+                apex = float(np.max(y + np.maximum(vy, 0.0) ** 2 / (2 * float(a6["g"]))))
+        R(f"**The H = 600 mm record ends at T = {T_stop:.2f}** (status {l06.rec.status}: "
+          f"{_short(l06.rec.message, 200)}). "
+          + ("The first impact (the peaks above) and the first-phase force maximum are inside the record. "
+             if covered else "The first-impact window is not complete in the record. ")
+          + f"In the last frame the highest ballistic apex of the jet, max(y + v_y^2 / 2g), is {apex:.2f} m "
+            f"against tank.height = {float(a6.get('tank_height', np.nan)):g} m: the 2-D jet of this scene climbs "
+            "above the side walls, so `configs/lobovsky_06.toml` needs a taller tank (or the tool a shorter t_end) "
+            "for a record to T = 8.", "")
     R(f"![wall force]({figs['force'].name})", "")
     R(f"Wall force of the `wall` sensor array, eq. (16), filtered: first-phase maximum (largest value within 1.0 of "
       f"the arrival) Phi = {fmt(fmax_fine[0])} at T = {fmt(fmax_fine[1], 2)} for H = 300 mm (eq. (19) of the paper: "
@@ -1265,6 +1303,9 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
     # c0 check
     R("## The sound-speed check", "")
     R(f"![sound speed]({figs['c0'].name})", "")
+    R("The same resolution with twice the numerical sound speed (and half the time step). A feature that scales "
+      "with c0 belongs to the artificial compressibility of the model, not to the flow: an acoustic mode's period "
+      "scales as 1/c0 and a water-hammer pressure rho c0 v as c0.", "")
     crows = []
     for lab, sig, mm, ring in ((f"{c_a.rec.spec.label}, c0 = {fmt(c_a.rec.attrs.get('c0'), 1)} m/s", c_a, m_ca, ring_a),
                                (f"{c_b.rec.spec.label}, c0 = {fmt(c_b.rec.attrs.get('c0'), 1)} m/s", c_b, m_cb, ring_b)):
@@ -1288,14 +1329,11 @@ def build_report(plan: Plan, records: dict[str, RunRecord], out_dir: Path, tau_o
          f"an acoustic mode; the chosen tau leaves {fmt(float(transfer(cc.period_b_dom, tau_T)), 2)} of its amplitude."
          if math.isfinite(cc.period_b_dom) and abs(cc.period_b_dom / cc.period_a - 1) > 0.15
          and cc.power_a_at_b_dom > 0.2 else ""), "")
-    R("The same resolution with twice the numerical sound speed (and half the time step). A feature that scales "
-      "with c0 belongs to the artificial compressibility of the model, not to the flow: an acoustic mode's period "
-      "scales as 1/c0 and a water-hammer pressure rho c0 v as c0.", "")
 
     # causes
     R("## Causes of the misses, and caveats of the passes", "")
     R(*causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c_b, m_ca, m_cb, cc,
-                   tau_T, loss_exp, plan, first_in))
+                   tau_T, loss_exp, plan, first_in, bad_runs))
     R("")
     R("## Reproduce", "")
     R("```", "python tools/validate.py            # the full report (reuses finished runs of the same scene)",
@@ -1335,7 +1373,7 @@ def c0_scaling_words(ratio: float) -> str:
 
 
 def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c_b, m_ca, m_cb,
-                cc, tau_T, loss_exp, plan, first_in=None) -> list[str]:
+                cc, tau_T, loss_exp, plan, first_in=None, unfinished=()) -> list[str]:
     """One paragraph per missed mark with the numbers that show its cause, then the caveats of
     the marks that passed."""
     out = []
@@ -1392,9 +1430,11 @@ def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c
                    f"(the band's top is {s1['p97.5']}); filtered with the a-priori post.DEFAULT_TAU_T = "
                    f"{post.DEFAULT_TAU_T:g} it would miss"
                    + (f"; it enters the band from tau_T = {first_in:g} on." if first_in else ".")
+                   + f" Even filtered, P1 = {fmt(p1.peak, 2)} is {pct(rel(p1.peak, s1['median']))} off the median, "
+                     "in the upper part of the band (the paper's SPH over-predicts P1 too)."
                    + f" With twice the sound speed (at {c_a.rec.spec.label}) the raw P1 peak {c0_scaling_words(raw_ratio)}; "
-                   f"the filtered one {c0_scaling_words(filt_ratio)}. The rule that sets tau is stated above and was "
-                   "not adjusted to the band.")
+                   f"the filtered one {c0_scaling_words(filt_ratio)}. The rule that sets tau uses no experimental "
+                   "number; the tau table shows the marks at every tau.")
     if math.isfinite(cc.period_a):
         out.append(f"- **The filter's rule assumes the ringing is numerical.** With twice c0 the ringing of period "
                    f"{fmt(cc.period_a, 4)} "
@@ -1405,10 +1445,11 @@ def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c
         out.append(f"- **The surge front** is ahead of Lobovsky's by {pct(front_rel[1.0])}, {pct(front_rel[1.5])}, "
                    f"{pct(front_rel[2.0])} at T = 1, 1.5, 2 (like the paper's SPH: "
                    + ", ".join(pct(rel(post.PAPER_TABLE1_SIM[T], post.LOBOVSKY_TABLE1[T])) for T in FRONT_MARK_T)
-                   + "): inviscid, free slip, no boundary layer on the bed. At T = 0.5 it is behind "
-                   f"({pct(front_rel[0.5])}; the paper's -27 %): the experiment's gate is lifted from below in "
-                   "about 0.07 s, so the water first leaves as a jet under the gate driven by the full head, while "
-                   "an instantaneous release starts the front from rest.")
+                   + "): inviscid, free slip, no boundary layer on the bed (the paper's explanation). At T = 0.5 "
+                   f"it is behind ({pct(front_rel[0.5])}; the paper's {pct(rel(post.PAPER_TABLE1_SIM[0.5], post.LOBOVSKY_TABLE1[0.5]), 0)}). "
+                   "A plausible cause, not tested here: the experiment's gate is lifted from below in about 0.07 s, "
+                   "so the water first leaves as a jet under the gate driven by the full head, while an "
+                   "instantaneous release starts the front from rest.")
     if all(mk.get(f"conv{n}") for n in ("P2", "P3", "P4")):
         out.append(f"- **Convergence passes for the filtered peaks.** The raw peaks of P2-P4 (and the lightly "
                    f"filtered ones, tau_T = {post.DEFAULT_TAU_T:g}) differ much more between "
@@ -1421,6 +1462,9 @@ def causes_text(mk, hc, hu, front_rel, m_fine, m_conv, conv, p1, s1, ev5, c_a, c
         out.append(f"- **P2 and P3** are compared with one repetition (event 5); the scatter between repetitions "
                    "is of the same order as the 25 % mark (sensor-2 band 1.77-2.03 at its peak, sensor-1 peaks "
                    "2.55-4.45).")
+    for r in unfinished:
+        out.append(f"- **Run `{r.spec.key}` did not finish** ({r.status}): {_short(r.message, 240)} Its numbers come "
+                   "from the record up to the stop; see section 4 for what the record covers.")
     if plan.quick:
         out.append("")
         out.append("*Quick mode: the runs are coarse and short; the marks and causes above are not meaningful.*")
@@ -1452,6 +1496,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"report directory (default {_rel(DEFAULT_OUT)}, quick: {_rel(QUICK_OUT)})")
     p.add_argument("--tau", type=float, default=None, help="smoothing period tau_T (non-dimensional) instead of the rule")
     p.add_argument("--l06-dx", type=float, default=0.003, help="dx of the lobovsky_06 run (default 0.003 m)")
+    p.add_argument("--rerun-unstable", action="store_true",
+                   help="recompute runs of the same scene that went unstable (default: reuse their record)")
     p.add_argument("--report-only", action="store_true",
                    help="do not compute runs: fail if one is missing (for re-drawing the report)")
     return p
@@ -1469,7 +1515,7 @@ def main(argv=None) -> int:
     try:
         for spec in plan.specs:
             records[spec.key] = ensure_run(spec, Path(runs_dir), arch=args.arch, threads=args.threads,
-                                           compute=not args.report_only)
+                                           compute=not args.report_only, reuse_unstable=not args.rerun_unstable)
     except (ConfigError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -134,6 +134,10 @@ def test_find_reusable_needs_finished_and_the_same_scene(tmp_path):
     assert V.find_reusable([a, b], "scene = 1\n") is None       # unfinished / other scene
     assert V.find_reusable([a, b, c], "scene = 1\n") == (c / "run.h5", "exact")
     assert V.find_reusable([tmp_path / "none"], "scene = 1\n") is None
+    _run_file(tmp_path / "u" / "run.h5", "scene = 1\n", "unstable")
+    assert V.find_reusable([tmp_path / "u"], "scene = 1\n") is None
+    assert V.find_reusable([tmp_path / "u"], "scene = 1\n", statuses=("finished", "unstable")) == \
+        (tmp_path / "u" / "run.h5", "exact")
     (tmp_path / "d").mkdir()
     (tmp_path / "d" / "run.h5").write_bytes(b"not hdf5")
     assert V.find_reusable([tmp_path / "d"], "scene = 1\n") is None
