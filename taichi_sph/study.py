@@ -175,30 +175,56 @@ def fit_phase_one(X, Phi, a: float = PAPER_A) -> Fit:
 
 ANALYSED_STATUS = ("finished", "unstable", "interrupted")   # a "running" run is left out
 TENSION_P = -1.0            # a wall sensor's P, smoothed at Detector.smooth_T, below this: tension artefact
+DETACHED_P = 0.5            # ... above this on a sensor detached from the wetted wall: the same, compressed
+WET_P = 0.02                # |P| above this: the sensor is wetted
+WET_GAP = 2                 # dry sensors bridged in the wetted run from the bed
 
 
-def tension_artefact_T(T, P, det: "Detector" = None) -> float:
-    """End of the valid record: the first time a wall sensor's pressure, smoothed at
-    ``det.smooth_T``, falls below ``TENSION_P`` = -1 (rho g y0), less two smoothing periods; the
-    record's end when that never happens.
+def tension_artefact_T(T, P, det: "Detector" = None, Y=None) -> float:
+    """End of the valid record: the first time the wall shows the lone-particle artefact, less
+    two smoothing periods; the record's end when it never does. ``P``: (n, m) wall pressures
+    (P units) of sensors at heights ``Y`` (m,), default in the order given, bed first.
 
-    A fluid particle left alone next to the wall (the tip of the jet, a droplet) loses density
-    under the continuity equation and the wall's extrapolated pressure, eq. (7), holds it there
-    in tension; its Tait pressure, eq. (4), B((rho/rho0)^7 - 1) with B / (rho0 g y0) = 28.6, is
-    ~ -1 at rho/rho0 = 0.995 and -10 at 0.94, and it dominates eq. (14) at a sensor with no
-    other fluid near it, pulling the wall force down by up to Phi ~ 1. The bulk flow's own
-    suction, smoothed over 0.1, stays above -0.6 in every run of the study (the impact's
-    ringing goes below -2 unsmoothed but averages out), so -1 separates the two."""
+    A fluid particle left alone next to the wall (the tip of the jet, a droplet) is handed its
+    own pressure as the wall's by eq. (7); in tension that pulls it into the wall, compressed it
+    is pushed out, and the exchange grows. Its Tait pressure, eq. (4), B((rho/rho0)^7 - 1) with
+    B / (rho0 g y0) = 28.6, is ~ -1 at rho/rho0 = 0.995 and +-10 at 0.95 / 1.04, and it dominates
+    eq. (14) at a sensor with no other fluid near it: the wall force moves by up to Phi ~ 1.
+    With pressures smoothed at ``det.smooth_T`` (the flow's own suction stays above -0.6 in every
+    run of the study; the impact's ringing goes lower unsmoothed but averages out), the artefact
+    is either
+
+    * a sensor below ``TENSION_P`` = -1, or
+    * a sensor above ``DETACHED_P`` = 0.5 that is detached from the wetted wall: above the
+      contiguous run of sensors from the bed whose |P| exceeds ``WET_P`` = 0.02 (gaps of up to
+      ``WET_GAP`` sensors allowed). A jet on the wall is wet all the way; a drop that hits the
+      wall does not hold 0.5 for a smoothing period."""
     T = np.asarray(T, dtype=float)
     P = np.asarray(P, dtype=float)
     det = det or Detector()
     if T.size < 2:
         return float(T[-1]) if T.size else math.nan
+    if Y is not None:
+        P = P[:, np.argsort(np.asarray(Y, dtype=float))]
     Ps = post.gaussian_time_filter(T, P, det.smooth_T)
-    bad = np.flatnonzero(Ps.min(axis=1) < TENSION_P)
-    if bad.size == 0:
+    bad = Ps.min(axis=1) < TENSION_P
+    wet = np.abs(Ps) > WET_P
+    # extent of the wetted run from the bed, bridging gaps of up to WET_GAP dry sensors
+    m = Ps.shape[1]
+    reach = np.full(T.size, -1)
+    dry_run = np.zeros(T.size, dtype=int)
+    alive = np.ones(T.size, dtype=bool)
+    for j in range(m):
+        dry_run = np.where(wet[:, j], 0, dry_run + 1)
+        alive &= dry_run <= WET_GAP
+        reach = np.where(alive & wet[:, j], j, reach)
+    cols = np.arange(m)[None, :]
+    detached = (cols > reach[:, None] + WET_GAP) & (Ps > DETACHED_P)
+    bad |= detached.any(axis=1)
+    idx = np.flatnonzero(bad)
+    if idx.size == 0:
         return float(T[-1])
-    return max(float(T[0]), float(T[bad[0]]) - 2.0 * det.smooth_T)
+    return max(float(T[0]), float(T[idx[0]]) - 2.0 * det.smooth_T)
 
 
 def one_layer_floor(X: float, T: float, dx_y0: float) -> float:
@@ -331,7 +357,7 @@ def analyse_run(path, tau_T: float | None = None, det: Detector = Detector(), na
     g = downstream_group(res)
     ix = res.groups[g]
     Y = sc.Y(res.position[ix, 1])
-    T_valid = tension_artefact_T(res.T, res.P[:, ix], det)
+    T_valid = tension_artefact_T(res.T, res.P[:, ix], det, Y=Y)
     n = int(np.searchsorted(res.T, T_valid, side="right"))
     T, Phi, P = res.T[:n], res.Phi[g][:n], res.P[:n][:, ix]
     p1 = phase_one(T, Phi, det)
@@ -737,9 +763,9 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
              f"{d.window_T:g} after the onset that is followed by a drop of >= {d.prominence:.0%} is the "
              f"phase-one **maximum**; without one, the **plateau** level is Phi_s at its flattest point within "
              f"{d.plateau_T:g} after the end of the steep rise (slope < {d.knee_slope:.0%} of the steepest).")
-    L.append(f"* Valid record: up to the first tension artefact (a wall sensor's P, smoothed at {d.smooth_T:g}, "
-             f"below {TENSION_P:g}: a lone particle held in tension at the wall), less {2 * d.smooth_T:g}; runs that "
-             "went unstable are analysed up to their last good state.")
+    L.append(f"* Valid record: up to the first lone-particle artefact at the wall (a wall sensor's P, smoothed at "
+             f"{d.smooth_T:g}, below {TENSION_P:g}, or above {DETACHED_P:g} on a sensor detached from the wetted wall), "
+             f"less {2 * d.smooth_T:g}; runs that went unstable are analysed up to their last good state.")
     L.append(f"* Global maximum: the largest Phi_s of the valid record (marked * where it lies within "
              f"{END_MARGIN_T:g} of the record's end and may be cut off). Peak pressure: the largest filtered P of the array's sensors "
              f"from {IMPACT_T[0]:g} before to {IMPACT_T[1]:g} after the onset. Phase two: the mean Phi_s over "
@@ -811,11 +837,14 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
                      + f" | {np.ptp(v) / np.mean(v):.0%} |")
         L.append("")
     L.append("## The paper's findings\n")
-    L.append("| finding | verdict | evidence |")
-    L.append("|---|---|---|")
-    for fd in findings(sa):
-        L.append(f"| {fd.claim} | **{fd.verdict}** | {fd.evidence} |")
-    L.append("")
+    for s in [sa, *compare]:
+        if len([sa, *compare]) > 1:
+            L.append(f"**{s.directory.name}** ({_variant(s)}):\n")
+        L.append("| finding | verdict | evidence |")
+        L.append("|---|---|---|")
+        for fd in findings(s):
+            L.append(f"| {fd.claim} | **{fd.verdict}** | {fd.evidence} |")
+        L.append("")
     L.append("## Figures\n")
     for title, name in figs.items():
         L.append(f"**{title}**\n\n![{title}]({name})\n")

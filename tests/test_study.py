@@ -189,3 +189,10 @@ def test_tension_artefact_cuts_the_record():
     P[:, 2] = np.where(t > 5.0, -20.0 * (t - 5.0), 0.0)          # a lone particle in growing tension
     Tv = study.tension_artefact_T(t, P)
     assert 4.7 < Tv < 5.0
+    # compressed instead, far up a dry wall: detached from the wetted bed sensors
+    P = np.zeros((t.size, 8))
+    P[:, :2] = 0.8 * (t > 2)[:, None]                             # the layer at the bed
+    P[:, 7] = np.where(t > 6.0, 1.5, 0.0)
+    assert 5.6 < study.tension_artefact_T(t, P) < 6.0
+    P[:, 2:7] = 0.3 * (t > 2)[:, None]                            # a jet wetting the wall up to it: no artefact
+    assert study.tension_artefact_T(t, P) == pytest.approx(t[-1])
