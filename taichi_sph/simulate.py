@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import backend
+from . import backend, code_version
 from .config import ConfigError, Scene, load_scene, loads_scene
 from .recorder import CHECKPOINT_NAME, CheckpointError, planned_frames, planned_samples
 
@@ -431,7 +431,8 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
                      "wall_x": scene.tank.length, "tank_height": scene.tank.height,
                      "walls": ",".join(scene.tank.walls), "n_fluid": solver.n_fluid,
                      "n_wall": solver.n_wall, "arch": info["arch"], "precision": scene.numerics.precision,
-                     "taichi_version": info["taichi_version"], "steps": 0, "wall_time_s": 0.0,
+                     "taichi_version": info["taichi_version"], "code_version": code_version(),
+                     "steps": 0, "wall_time_s": 0.0,
                      "t_end": scene.time.t_end, "sensor_interval": scene.sensors.interval,
                      "hydrostatic_correction": int(scene.sensors.hydrostatic_correction),
                      "sensor_reference": "gauge pressure (0 at the free surface), fluid particles only, "

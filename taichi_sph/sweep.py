@@ -675,20 +675,9 @@ def run_case(spec: CaseSpec) -> CaseResult:
 
 
 def code_version() -> str:
-    """``git describe --always --dirty`` of the taichi_sph source, else the package version."""
-    src = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(src), "describe", "--always", "--dirty"], capture_output=True,
-                             text=True, timeout=10)
-        if out.returncode == 0 and out.stdout.strip():
-            return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        return version("taichi_sph")
-    except PackageNotFoundError:
-        return "unknown"
+    """The code version written into run files (see taichi_sph.code_version)."""
+    from . import code_version as version
+    return version()
 
 
 def _append_log(out: Path, text: str) -> None:
