@@ -68,6 +68,7 @@ TOLERANCE = 0.15            # the issue's "within 15 % of eq. (19)"
 TAU_PER_DX = 0.5            # tau_T = TAU_PER_DX * dx / y0
 PHASE_TWO_T = (1.0, 3.0)    # phase-two window, T after the onset
 IMPACT_T = (0.05, 0.25)     # first-impact window for the pressure peak: onset - 0.05 ... onset + 0.25
+FLOOR_PARTICLES = 2.0       # Ritter's depth at the wall below this many particles: the floor regime
 END_MARGIN_T = 0.5          # a global maximum this close to the end of the run may be cut off
 FIG14_CASES = (1.68, 6.73)  # the paper's Fig. 14: X = 1.68 and 6.73 at A = 0.5
 
@@ -542,6 +543,33 @@ def matched_resolution(sa: StudyAnalysis, compare=()) -> list:
     return [(k[:2], [v[a] for a in sorted(v)]) for k, v in sorted(groups.items()) if len(v) >= 2]
 
 
+def convergence_in_resolution(sa: StudyAnalysis, compare=()) -> list:
+    """Per X: [(y0/dx, Phi_1, A)] of the unclamped runs, coarsest first (one entry per y0/dx: the
+    mean where several A share it), and the first-order extrapolation to dx/y0 = 0 from the two
+    finest. The extrapolation is made only in the floor regime, where Ritter's depth at the wall
+    is below FLOOR_PARTICLES particles at the coarser of the two and the finer value is lower;
+    elsewhere the error is not first order in dx (NaN)."""
+    by: dict = {}
+    for s in [sa, *compare]:
+        for c in s.cases:
+            if c.clamp or c.p1.kind == "none":
+                continue
+            by.setdefault(round(c.X, 2), {}).setdefault(int(round(c.y0 / c.dx)), []).append(c)
+    out = []
+    for X, res in sorted(by.items()):
+        pts = [(n, float(np.mean([c.p1.value for c in cs])), float(np.mean([c.A for c in cs])))
+               for n, cs in sorted(res.items())]
+        ext = math.nan
+        if len(pts) >= 2:
+            (nc, vc, _), (nf, vf, _) = pts[-2], pts[-1]
+            H = float(np.mean([c.ritter_H for c in res[nc]]))
+            if H * nc < FLOOR_PARTICLES and vf < vc:      # the floor regime: first order in dx/y0
+                hc, hf = 1.0 / nc, 1.0 / nf
+                ext = vf + (vf - vc) * hf / (hc - hf)
+        out.append((X, pts, ext))
+    return out
+
+
 def _spearman(x, y) -> float:
     rx = np.argsort(np.argsort(x)).astype(float)
     ry = np.argsort(np.argsort(y)).astype(float)
@@ -835,6 +863,19 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
             L.append(f"| {X:.2f} | {n} | " + ", ".join(f"A = {c.A:.2f} (dx = {c.dx * 1e3:g} mm{', clamp' if c.clamp else ''}): {c.p1.value:.3f}"
                                                         for c in cs)
                      + f" | {np.ptp(v) / np.mean(v):.0%} |")
+        L.append("")
+    conv = convergence_in_resolution(sa, compare)
+    if conv:
+        L.append("## Phase one against the relative resolution y0 / dx\n")
+        L.append("Every run without the wall clamp, by X, finest last; 'extrapolated' is the first-order "
+                 "(Richardson) extrapolation to dx / y0 -> 0 from the two finest, made only where Ritter's depth "
+                 f"at the wall is below {FLOOR_PARTICLES:g} particles at the coarser one: there the error is the "
+                 "one-layer floor, linear in dx / y0.\n")
+        L.append("| X | y0 / dx: Phi_1 (A) | extrapolated | eq. (19) |")
+        L.append("|---|---|---|---|")
+        for X, pts, ext in conv:
+            L.append(f"| {X:.2f} | " + ", ".join(f"{n}: {v:.3f} ({A:.2f})" for n, v, A in pts)
+                     + f" | {_fmt(ext)} | {float(post.paper_force_fit(X)):.3f} |")
         L.append("")
     L.append("## The paper's findings\n")
     for s in [sa, *compare]:

@@ -196,3 +196,19 @@ def test_tension_artefact_cuts_the_record():
     assert 5.6 < study.tension_artefact_T(t, P) < 6.0
     P[:, 2:7] = 0.3 * (t > 2)[:, None]                            # a jet wetting the wall up to it: no artefact
     assert study.tension_artefact_T(t, P) == pytest.approx(t[-1])
+
+
+def test_convergence_table_extrapolates_only_in_the_floor_regime():
+    from types import SimpleNamespace as NS
+
+    def case(X, y0, dx, value, H, clamp=False):
+        return NS(X=X, y0=y0, dx=dx, A=y0 / 0.6, clamp=clamp, ritter_H=H,
+                  p1=NS(kind="maximum", value=value))
+
+    coarse = NS(cases=[case(13.47, 0.15, 0.01, 0.26, 0.01), case(3.37, 0.15, 0.01, 0.52, 0.2),
+                       case(13.47, 0.15, 0.01, 9.9, 0.01, clamp=True)])
+    fine = NS(cases=[case(13.47, 0.15, 0.005, 0.16, 0.01), case(3.37, 0.15, 0.005, 0.44, 0.2)])
+    rows = {X: (pts, ext) for X, pts, ext in study.convergence_in_resolution(coarse, [fine])}
+    assert [n for n, _, _ in rows[13.47][0]] == [15, 30]         # the clamped run is left out
+    assert rows[13.47][1] == pytest.approx(2 * 0.16 - 0.26)       # halving dx: 2 fine - coarse
+    assert math.isnan(rows[3.37][1])                              # 0.2 y0 = 3 particles at 15: resolved
