@@ -68,6 +68,7 @@ TOLERANCE = 0.15            # the issue's "within 15 % of eq. (19)"
 TAU_PER_DX = 0.5            # tau_T = TAU_PER_DX * dx / y0
 PHASE_TWO_T = (1.0, 3.0)    # phase-two window, T after the onset
 IMPACT_T = (0.05, 0.25)     # first-impact window for the pressure peak: onset - 0.05 ... onset + 0.25
+RESOLVED_N = 30            # y0/dx from which a run counts as resolving the column in the report's fits
 FLOOR_PARTICLES = 2.0       # Ritter's depth at the wall below this many particles: the floor regime
 END_MARGIN_T = 0.5          # a global maximum this close to the end of the run may be cut off
 FIG14_CASES = (1.68, 6.73)  # the paper's Fig. 14: X = 1.68 and 6.73 at A = 0.5
@@ -543,6 +544,40 @@ def matched_resolution(sa: StudyAnalysis, compare=()) -> list:
     return [(k[:2], [v[a] for a in sorted(v)]) for k, v in sorted(groups.items()) if len(v) >= 2]
 
 
+def finest_cases(sa: StudyAnalysis, compare=()) -> list:
+    """Each case (by name) at its finest unclamped run over the studies."""
+    best: dict = {}
+    for s in [sa, *compare]:
+        for c in s.cases:
+            if c.clamp or c.p1.kind == "none":
+                continue
+            if c.name not in best or c.y0 / c.dx > best[c.name].y0 / best[c.name].dx:
+                best[c.name] = c
+    return sorted(best.values(), key=lambda c: (c.X, c.A))
+
+
+def peak_pressure_by_resolution(sa: StudyAnalysis, compare=()) -> list:
+    """Per y0/dx with >= 3 distinct X (unclamped runs): [(X, P_peak)], and the linear fit
+    P = p0 + p1 X with its R^2. Where several runs share X (other A), their mean."""
+    by: dict = {}
+    for s in [sa, *compare]:
+        for c in s.cases:
+            if c.clamp or not math.isfinite(c.P_peak):
+                continue
+            by.setdefault(int(round(c.y0 / c.dx)), {}).setdefault(round(c.X, 2), []).append(c.P_peak)
+    out = []
+    for n, d in sorted(by.items()):
+        if len(d) < 3:
+            continue
+        pts = [(X, float(np.mean(v))) for X, v in sorted(d.items())]
+        X = np.array([p[0] for p in pts])
+        P = np.array([p[1] for p in pts])
+        p1, p0 = np.polyfit(X, P, 1)
+        r2 = 1.0 - np.sum((P - (p0 + p1 * X)) ** 2) / np.sum((P - P.mean()) ** 2)
+        out.append((n, pts, float(p0), float(p1), float(r2)))
+    return out
+
+
 def convergence_in_resolution(sa: StudyAnalysis, compare=()) -> list:
     """Per X: [(y0/dx, Phi_1, A)] of the unclamped runs, coarsest first (one entry per y0/dx: the
     mean where several A share it), and the first-order extrapolation to dx/y0 = 0 from the two
@@ -835,7 +870,21 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
             L.append(f"| {s.directory.name}: {_variant(s)} | 0.805 | {s.fit.b:.3f} | {s.fit.k:.3f} | "
                      f"{s.fit.k_rms:.3f} | {s.fit.phi0_free:.3f} | {s.fit.k_free:.3f} |")
         L.append("")
-        L.append(f"{within} of {f.n} phase-one values are within {TOLERANCE:.0%} of eq. (19).\n")
+        L.append(f"{within} of {f.n} phase-one values of {sa.directory.name} are within {TOLERANCE:.0%} of "
+                 "eq. (19).\n")
+        best = finest_cases(sa, compare)
+        if compare and best:
+            fb = fit_phase_one([c.X for c in best], [c.p1.value for c in best])
+            nb = sum(abs(c.rel_paper) <= TOLERANCE for c in best)
+            L.append(f"Each case at its finest unclamped run ({', '.join(f'{c.name}: y0/dx = {c.y0 / c.dx:.0f}' for c in best)}): "
+                     f"b = {fb.b:.3f}, k = {fb.k:.3f} (rms {fb.k_rms:.3f}); {nb} of {fb.n} within {TOLERANCE:.0%}.")
+            good = [c for c in best if c.y0 / c.dx >= RESOLVED_N]
+            if 2 <= len(good) < len(best):
+                fg = fit_phase_one([c.X for c in good], [c.p1.value for c in good])
+                ng = sum(abs(c.rel_paper) <= TOLERANCE for c in good)
+                L.append(f"Only the runs with y0/dx >= {RESOLVED_N} ({len(good)} cases): b = {fg.b:.3f}, "
+                         f"k = {fg.k:.3f} (rms {fg.k_rms:.3f}); {ng} of {fg.n} within {TOLERANCE:.0%}.")
+            L.append("")
     if compare:
         L.append("## Resolution\n")
         L.append("Phase-one value and global maximum of each case at every resolution run:\n")
@@ -858,11 +907,27 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
                  "pairs compare different A at the same X and the same y0 / dx:\n")
         L.append("| X | y0 / dx | cases (A: Phi_1) | spread |")
         L.append("|---|---|---|---|")
+        worst = 0.0
         for (X, n), cs in matched:
             v = np.array([c.p1.value for c in cs])
+            worst = max(worst, float(np.ptp(v) / np.mean(v)))
             L.append(f"| {X:.2f} | {n} | " + ", ".join(f"A = {c.A:.2f} (dx = {c.dx * 1e3:g} mm{', clamp' if c.clamp else ''}): {c.p1.value:.3f}"
                                                         for c in cs)
                      + f" | {np.ptp(v) / np.mean(v):.0%} |")
+        L.append("")
+        L.append(f"Largest spread at equal X and equal y0 / dx: {worst:.0%} (criterion {TOLERANCE:.0%}): the paper's "
+                 f"first finding is **{'confirmed' if worst <= TOLERANCE else 'not confirmed'}** where the "
+                 "resolution is the same.\n")
+    peaks = peak_pressure_by_resolution(sa, compare)
+    if peaks:
+        L.append("## The impact pressure peak at equal y0 / dx\n")
+        L.append("The first-impact peak is a water-hammer spike a few particles wide and grows with the resolution "
+                 "(see the validation report); its trend with X is only meaningful at one y0 / dx:\n")
+        L.append("| y0 / dx | (X: P_peak) | linear fit | R^2 |")
+        L.append("|---|---|---|---|")
+        for n, pts, p0, p1, r2 in peaks:
+            L.append(f"| {n} | " + ", ".join(f"{X:.2f}: {P:.2f}" for X, P in pts)
+                     + f" | P = {p0:.2f} {p1:+.3f} X | {r2:.2f} |")
         L.append("")
     conv = convergence_in_resolution(sa, compare)
     if conv:
