@@ -69,7 +69,7 @@ TAU_PER_DX = 0.5            # tau_T = TAU_PER_DX * dx / y0
 PHASE_TWO_T = (1.0, 3.0)    # phase-two window, T after the onset
 IMPACT_T = (0.05, 0.25)     # first-impact window for the pressure peak: onset - 0.05 ... onset + 0.25
 RESOLVED_N = 30            # y0/dx from which a run counts as resolving the column in the report's fits
-FLOOR_PARTICLES = 2.0       # Ritter's depth at the wall below this many particles: the floor regime
+FLOOR_PARTICLES = 1.0       # Ritter's depth at the wall below this many particles: the floor regime
 END_MARGIN_T = 0.5          # a global maximum this close to the end of the run may be cut off
 FIG14_CASES = (1.68, 6.73)  # the paper's Fig. 14: X = 1.68 and 6.73 at A = 0.5
 
@@ -582,7 +582,7 @@ def convergence_in_resolution(sa: StudyAnalysis, compare=()) -> list:
     """Per X: [(y0/dx, Phi_1, A)] of the unclamped runs, coarsest first (one entry per y0/dx: the
     mean where several A share it), and the first-order extrapolation to dx/y0 = 0 from the two
     finest. The extrapolation is made only in the floor regime, where Ritter's depth at the wall
-    is below FLOOR_PARTICLES particles at the coarser of the two and the finer value is lower;
+    is below FLOOR_PARTICLES particles even at the finer of the two and the finer value is lower;
     elsewhere the error is not first order in dx (NaN)."""
     by: dict = {}
     for s in [sa, *compare]:
@@ -597,8 +597,8 @@ def convergence_in_resolution(sa: StudyAnalysis, compare=()) -> list:
         ext = math.nan
         if len(pts) >= 2:
             (nc, vc, _), (nf, vf, _) = pts[-2], pts[-1]
-            H = float(np.mean([c.ritter_H for c in res[nc]]))
-            if H * nc < FLOOR_PARTICLES and vf < vc:      # the floor regime: first order in dx/y0
+            H = float(np.mean([c.ritter_H for c in res[nf]]))
+            if H * nf < FLOOR_PARTICLES and vf < vc:      # the floor regime: first order in dx/y0
                 hc, hf = 1.0 / nc, 1.0 / nf
                 ext = vf + (vf - vc) * hf / (hc - hf)
         out.append((X, pts, ext))
@@ -934,7 +934,7 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
         L.append("## Phase one against the relative resolution y0 / dx\n")
         L.append("Every run without the wall clamp, by X, finest last; 'extrapolated' is the first-order "
                  "(Richardson) extrapolation to dx / y0 -> 0 from the two finest, made only where Ritter's depth "
-                 f"at the wall is below {FLOOR_PARTICLES:g} particles at the coarser one: there the error is the "
+                 f"at the wall is below {FLOOR_PARTICLES:g} particle even at the finer one: there the error is the "
                  "one-layer floor, linear in dx / y0.\n")
         L.append("| X | y0 / dx: Phi_1 (A) | extrapolated | eq. (19) |")
         L.append("|---|---|---|---|")

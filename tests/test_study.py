@@ -205,10 +205,10 @@ def test_convergence_table_extrapolates_only_in_the_floor_regime():
         return NS(X=X, y0=y0, dx=dx, A=y0 / 0.6, clamp=clamp, ritter_H=H,
                   p1=NS(kind="maximum", value=value))
 
-    coarse = NS(cases=[case(13.47, 0.15, 0.01, 0.26, 0.01), case(3.37, 0.15, 0.01, 0.52, 0.2),
+    coarse = NS(cases=[case(13.47, 0.15, 0.01, 0.26, 0.01), case(3.37, 0.15, 0.01, 0.52, 0.05),
                        case(13.47, 0.15, 0.01, 9.9, 0.01, clamp=True)])
-    fine = NS(cases=[case(13.47, 0.15, 0.005, 0.16, 0.01), case(3.37, 0.15, 0.005, 0.44, 0.2)])
+    fine = NS(cases=[case(13.47, 0.15, 0.005, 0.16, 0.01), case(3.37, 0.15, 0.005, 0.44, 0.05)])
     rows = {X: (pts, ext) for X, pts, ext in study.convergence_in_resolution(coarse, [fine])}
     assert [n for n, _, _ in rows[13.47][0]] == [15, 30]         # the clamped run is left out
     assert rows[13.47][1] == pytest.approx(2 * 0.16 - 0.26)       # halving dx: 2 fine - coarse
-    assert math.isnan(rows[3.37][1])                              # 0.2 y0 = 3 particles at 15: resolved
+    assert math.isnan(rows[3.37][1])                              # 0.05 y0 = 1.5 particles at 30: not the floor
