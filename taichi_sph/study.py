@@ -68,8 +68,7 @@ TOLERANCE = 0.15            # the issue's "within 15 % of eq. (19)"
 TAU_PER_DX = 0.5            # tau_T = TAU_PER_DX * dx / y0
 PHASE_TWO_T = (1.0, 3.0)    # phase-two window, T after the onset
 IMPACT_T = (0.05, 0.25)     # first-impact window for the pressure peak: onset - 0.05 ... onset + 0.25
-RESOLVED_N = 30            # y0/dx from which a run counts as resolving the column in the report's fits
-FLOOR_PARTICLES = 1.0       # Ritter's depth at the wall below this many particles: the floor regime
+FLOOR_RATIO = 1.25          # Phi_1 within this factor of the one-layer floor: the floor regime
 END_MARGIN_T = 0.5          # a global maximum this close to the end of the run may be cut off
 FIG14_CASES = (1.68, 6.73)  # the paper's Fig. 14: X = 1.68 and 6.73 at A = 0.5
 
@@ -311,6 +310,12 @@ class CaseAnalysis:
         return self.p1.value / self.paper_phi - 1.0
 
     @property
+    def at_floor(self) -> bool:
+        """The phase-one force is within FLOOR_RATIO of the one-particle-layer floor: set by the
+        resolution, not by the flow."""
+        return bool(self.p1.value <= FLOOR_RATIO * self.floor_phi)
+
+    @property
     def front_speed(self) -> float:
         """X / T_onset: the surge's mean speed from the gate to the wall, in sqrt(g y0)
         (Ritter's dry-bed front: 2)."""
@@ -329,7 +334,7 @@ class CaseAnalysis:
                 "phase_one_Phi_tau": self.p1.value_raw, "phase_one_T": self.p1.T,
                 "paper_Phi_eq19": self.paper_phi, "rel_to_paper": self.rel_paper, "k_case": self.k,
                 "ritter_Phi": self.ritter_phi, "ritter_H": self.ritter_H, "dx_over_y0": self.dx / self.y0,
-                "one_layer_floor_Phi": self.floor_phi, "global_max_Phi": self.global_max, "global_max_T": self.T_global,
+                "one_layer_floor_Phi": self.floor_phi, "at_floor": int(self.at_floor), "global_max_Phi": self.global_max, "global_max_T": self.T_global,
                 "global_near_end": int(self.global_near_end), "global_max_Phi_tau": self.global_max_tau, "P_peak": self.P_peak, "P_peak_T": self.T_P_peak,
                 "P_peak_Y": self.Y_P_peak, "phase_two_mean_Phi": self.phase_two_mean,
                 "runup_Y": self.runup_Y, "tank_Y": self.tank_Y,
@@ -581,8 +586,8 @@ def peak_pressure_by_resolution(sa: StudyAnalysis, compare=()) -> list:
 def convergence_in_resolution(sa: StudyAnalysis, compare=()) -> list:
     """Per X: [(y0/dx, Phi_1, A)] of the unclamped runs, coarsest first (one entry per y0/dx: the
     mean where several A share it), and the first-order extrapolation to dx/y0 = 0 from the two
-    finest. The extrapolation is made only in the floor regime, where Ritter's depth at the wall
-    is below FLOOR_PARTICLES particles even at the finer of the two and the finer value is lower;
+    finest. The extrapolation is made only in the floor regime, where both values are within
+    FLOOR_RATIO of their one-particle-layer floor (``CaseAnalysis.at_floor``) and the finer is lower;
     elsewhere the error is not first order in dx (NaN)."""
     by: dict = {}
     for s in [sa, *compare]:
@@ -597,8 +602,7 @@ def convergence_in_resolution(sa: StudyAnalysis, compare=()) -> list:
         ext = math.nan
         if len(pts) >= 2:
             (nc, vc, _), (nf, vf, _) = pts[-2], pts[-1]
-            H = float(np.mean([c.ritter_H for c in res[nf]]))
-            if H * nf < FLOOR_PARTICLES and vf < vc:      # the floor regime: first order in dx/y0
+            if all(c.at_floor for c in res[nf] + res[nc]) and vf < vc:   # the floor regime: first order in dx/y0
                 hc, hf = 1.0 / nc, 1.0 / nf
                 ext = vf + (vf - vc) * hf / (hc - hf)
         out.append((X, pts, ext))
@@ -878,12 +882,15 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
             nb = sum(abs(c.rel_paper) <= TOLERANCE for c in best)
             L.append(f"Each case at its finest unclamped run ({', '.join(f'{c.name}: y0/dx = {c.y0 / c.dx:.0f}' for c in best)}): "
                      f"b = {fb.b:.3f}, k = {fb.k:.3f} (rms {fb.k_rms:.3f}); {nb} of {fb.n} within {TOLERANCE:.0%}.")
-            good = [c for c in best if c.y0 / c.dx >= RESOLVED_N]
+            good = [c for c in best if not c.at_floor]
             if 2 <= len(good) < len(best):
                 fg = fit_phase_one([c.X for c in good], [c.p1.value for c in good])
                 ng = sum(abs(c.rel_paper) <= TOLERANCE for c in good)
-                L.append(f"Only the runs with y0/dx >= {RESOLVED_N} ({len(good)} cases): b = {fg.b:.3f}, "
-                         f"k = {fg.k:.3f} (rms {fg.k_rms:.3f}); {ng} of {fg.n} within {TOLERANCE:.0%}.")
+                left = ", ".join(f"{c.name} ({c.p1.value:.3f} vs floor {c.floor_phi:.3f})" for c in best
+                                 if c not in good)
+                L.append(f"Without the runs in the one-layer-floor regime (Phi_1 within {FLOOR_RATIO:g} x the floor: "
+                         f"{left}), {len(good)} cases: b = {fg.b:.3f}, k = {fg.k:.3f} (rms {fg.k_rms:.3f}); {ng} of "
+                         f"{fg.n} within {TOLERANCE:.0%}.")
             L.append("")
     if compare:
         L.append("## Resolution\n")
@@ -933,9 +940,9 @@ def report_markdown(sa: StudyAnalysis, figs: dict, compare: list[StudyAnalysis] 
     if conv:
         L.append("## Phase one against the relative resolution y0 / dx\n")
         L.append("Every run without the wall clamp, by X, finest last; 'extrapolated' is the first-order "
-                 "(Richardson) extrapolation to dx / y0 -> 0 from the two finest, made only where Ritter's depth "
-                 f"at the wall is below {FLOOR_PARTICLES:g} particle even at the finer one: there the error is the "
-                 "one-layer floor, linear in dx / y0.\n")
+                 "(Richardson) extrapolation to dx / y0 -> 0 from the two finest, made only where both are in the "
+                 f"floor regime (Phi_1 within {FLOOR_RATIO:g} x the one-layer floor): there the error is the floor, "
+                 "linear in dx / y0.\n")
         L.append("| X | y0 / dx: Phi_1 (A) | extrapolated | eq. (19) |")
         L.append("|---|---|---|---|")
         for X, pts, ext in conv:

@@ -201,14 +201,14 @@ def test_tension_artefact_cuts_the_record():
 def test_convergence_table_extrapolates_only_in_the_floor_regime():
     from types import SimpleNamespace as NS
 
-    def case(X, y0, dx, value, H, clamp=False):
-        return NS(X=X, y0=y0, dx=dx, A=y0 / 0.6, clamp=clamp, ritter_H=H,
+    def case(X, y0, dx, value, floor, clamp=False):
+        return NS(X=X, y0=y0, dx=dx, A=y0 / 0.6, clamp=clamp, at_floor=value <= study.FLOOR_RATIO * floor,
                   p1=NS(kind="maximum", value=value))
 
-    coarse = NS(cases=[case(13.47, 0.15, 0.01, 0.26, 0.01), case(3.37, 0.15, 0.01, 0.52, 0.05),
-                       case(13.47, 0.15, 0.01, 9.9, 0.01, clamp=True)])
-    fine = NS(cases=[case(13.47, 0.15, 0.005, 0.16, 0.01), case(3.37, 0.15, 0.005, 0.44, 0.05)])
+    coarse = NS(cases=[case(13.47, 0.15, 0.01, 0.26, 0.30), case(3.37, 0.15, 0.01, 0.52, 0.31),
+                       case(13.47, 0.15, 0.01, 9.9, 0.30, clamp=True)])
+    fine = NS(cases=[case(13.47, 0.15, 0.005, 0.16, 0.17), case(3.37, 0.15, 0.005, 0.44, 0.17)])
     rows = {X: (pts, ext) for X, pts, ext in study.convergence_in_resolution(coarse, [fine])}
     assert [n for n, _, _ in rows[13.47][0]] == [15, 30]         # the clamped run is left out
     assert rows[13.47][1] == pytest.approx(2 * 0.16 - 0.26)       # halving dx: 2 fine - coarse
-    assert math.isnan(rows[3.37][1])                              # 0.05 y0 = 1.5 particles at 30: not the floor
+    assert math.isnan(rows[3.37][1])                              # well above its floor: not first order
