@@ -783,7 +783,8 @@ DISCUSSION_NAME = "discussion.md"
 def write_csv(sa: StudyAnalysis, path: Path, compare: list[StudyAnalysis] = ()) -> Path:
     rows = [c.row() for c in sa.cases]
     for other in compare:
-        rows.extend({**c.row(), "case": f"{c.name}@dx{c.dx * 1e3:g}mm"} for c in other.cases)
+        rows.extend({**c.row(), "case": f"{c.name}@dx{c.dx * 1e3:g}mm" + ("_clamp" if c.clamp else "")}
+                    for c in other.cases)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
