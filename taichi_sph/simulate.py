@@ -345,14 +345,8 @@ class _LastGood:
 
     def fluid_arrays(self) -> dict[str, np.ndarray]:
         """As ``Solver.fluid_arrays``: fluid particles in id order."""
-        s = self.state
-        pid = s.pid.to_numpy()
-        sel = pid < self.n_fluid
-        order = np.empty(self.n_fluid, dtype=np.int64)
-        order[pid[sel]] = np.nonzero(sel)[0]
-        return {key: getattr(s, name).to_numpy()[order]
-                for key, name in (("position", "x"), ("velocity", "v"), ("pressure", "p"),
-                                  ("density", "rho"), ("kind", "kind"))}
+        from .solver import fluid_arrays_of
+        return fluid_arrays_of(self.state, self.n_fluid)
 
 
 # ----------------------------------------------------------------------------- the run

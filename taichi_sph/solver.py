@@ -98,6 +98,19 @@ def check_state(x: nd, v: nd, rho: nd, kind: nd, diag: nd, rho0: float, length: 
                     ti.atomic_add(diag[4], 1.0)
 
 
+FRAME_ARRAYS = (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("density", "rho"),
+                ("kind", "kind"), ("mass", "mass"))
+
+
+def fluid_arrays_of(state: State, n_fluid: int) -> dict[str, np.ndarray]:
+    """Host copies of a state's fluid particles, put back in id order (the state is in cell order)."""
+    pid = state.pid.to_numpy()
+    sel = pid < n_fluid
+    order = np.empty(n_fluid, dtype=np.int64)
+    order[pid[sel]] = np.nonzero(sel)[0]
+    return {key: getattr(state, name).to_numpy()[order] for key, name in FRAME_ARRAYS}
+
+
 @dataclass
 class Diagnostics:
     non_finite: int
@@ -281,17 +294,8 @@ class Solver:
                            rho_max=float(d[2]), v_max=float(d[3]), behind_wall=int(d[4]), gone=int(d[5]))
 
     def fluid_arrays(self) -> dict[str, np.ndarray]:
-        """Fluid particles in id order: position, velocity, pressure, density (and kind)."""
-        s = self.s
-        pid = s.pid.to_numpy()
-        sel = pid < self.n_fluid
-        order = np.empty(self.n_fluid, dtype=np.int64)
-        order[pid[sel]] = np.nonzero(sel)[0]
-        out = {}
-        for key, name in (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("density", "rho"),
-                          ("kind", "kind"), ("mass", "mass")):
-            out[key] = getattr(s, name).to_numpy()[order]
-        return out
+        """Fluid particles in id order: position, velocity, pressure, density, kind, mass."""
+        return fluid_arrays_of(self.s, self.n_fluid)
 
     def read_sensor_buffer(self, n: int) -> np.ndarray:
         return self.sensor_buf.to_numpy()[:n, : self.n_sensors]
