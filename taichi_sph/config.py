@@ -7,6 +7,7 @@ key. Derived numbers (h, c0, dt, steps) are computed here, once, in :meth:`Scene
 """
 from __future__ import annotations
 
+import json
 import math
 import struct
 import tomllib
@@ -595,7 +596,8 @@ def _drop_missing_wall_sensors(s: Scene) -> Scene:
 
 
 # ----------------------------------------------------------------------------- TOML writing
-def _toml_value(v) -> str:
+def toml_value(v) -> str:
+    """A scalar or list as a TOML literal (a JSON string is a TOML basic string)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
@@ -603,16 +605,15 @@ def _toml_value(v) -> str:
     if isinstance(v, float):
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") \
-            .replace("\t", "\\t").replace("\r", "\\r") + '"'
+        return json.dumps(v, ensure_ascii=False)
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
 
 
 def dump_toml(d: dict) -> str:
     """Write the scene dict (scalars, tables, arrays of tables of scalars) as TOML."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, dict)]
+    lines = [f"{k} = {toml_value(v)}" for k, v in d.items() if not isinstance(v, dict)]
     for k, v in d.items():
         if not isinstance(v, dict):
             continue
@@ -624,11 +625,11 @@ def dump_toml(d: dict) -> str:
             elif isinstance(vv, list) and not vv and kk in ("points", "arrays"):
                 lines.append(f"{kk} = []")
             else:
-                lines.append(f"{kk} = {_toml_value(vv)}")
+                lines.append(f"{kk} = {toml_value(vv)}")
         for kk, entries in tables:
             for e in entries:
                 lines.append(f"\n[[{k}.{kk}]]")
-                lines.extend(f"{a} = {_toml_value(b)}" for a, b in e.items() if b is not None)
+                lines.extend(f"{a} = {toml_value(b)}" for a, b in e.items() if b is not None)
     return "\n".join(lines) + "\n"
 
 

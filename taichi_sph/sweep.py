@@ -222,20 +222,16 @@ def _scalar_keys(d: dict, prefix: str = "") -> list[str]:
 
 
 def toml_literal(v) -> str:
-    """A value as a TOML literal (for ``KEY=VALUE`` overrides)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise StudyError(f"non-finite value {v!r}")
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)      # a JSON string is a TOML basic string
+    """A value as a TOML literal (for ``KEY=VALUE`` overrides); finite numbers only."""
+    from .config import toml_value
+    if isinstance(v, float) and not math.isfinite(v):
+        raise StudyError(f"non-finite value {v!r}")
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(toml_literal(x) for x in v) + "]"
-    raise StudyError(f"cannot use a {type(v).__name__} ({v!r}) as a scene value")
+    try:
+        return toml_value(v)
+    except TypeError:
+        raise StudyError(f"cannot use a {type(v).__name__} ({v!r}) as a scene value") from None
 
 
 def parse_set(items, where: str = "--set") -> dict:
