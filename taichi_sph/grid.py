@@ -1,8 +1,9 @@
 """Uniform neighbour grid: count per cell, exclusive prefix sum, counting sort.
 
 Cells are squares of the kernel support R h divided by ``sub`` (1 by default: cells of the
-support radius), numbered row by row (x fastest), with a padding ring of ``sub`` cells so that
-the (2 sub + 1)^2 stencil of an interior cell never leaves the grid. After the sort the
+support radius), numbered row by row (x fastest), with a padding ring of ``sub + 1`` cells so
+that the (2 sub + 1)^2 stencil of a particle in the box, or less than one cell outside it,
+never leaves the grid. After the sort the
 particles of one grid row lie contiguously in memory, so the cells of a stencil row are one
 index range ``[start[c - sub], start[c + sub + 1])``.
 
@@ -26,6 +27,11 @@ import taichi as ti
 from .scene import Domain
 
 FLUID, WALL, GONE = 0, 1, 2  # particle kinds
+# Grid cells per kernel support radius in the solver's kernels: cells of h and a 7 x 7
+# stencil, which halves the rates kernel against 3 x 3 cells of 3h (fewer candidates outside
+# the support) for a slightly dearer sort; 7 % faster a step (tools/benchmark.py). A
+# compile-time constant, so the stencil loops unroll.
+STENCIL_SUB = 3
 
 
 @dataclass(frozen=True)
@@ -49,11 +55,13 @@ class GridSpec:
     @classmethod
     def for_domain(cls, domain: Domain, support: float, sub: int = 1) -> "GridSpec":
         cell = support / sub
-        # cell index of a point in the box runs from sub to floor(extent / cell) + sub, so sub
-        # more cells on each side keep every stencil inside the grid
-        ncx = int(math.floor((domain.xmax - domain.xmin) / cell)) + 1 + 2 * sub
-        ncy = int(math.floor((domain.ymax - domain.ymin) / cell)) + 1 + 2 * sub
-        return cls(x0=domain.xmin - sub * cell, y0=domain.ymin - sub * cell, cell=cell, sub=sub,
+        # cell index of a point in the box runs from pad to floor(extent / cell) + pad; pad =
+        # sub + 1 cells on each side keep the stencil inside the grid for a particle that has
+        # moved less than a cell out of the box since the last sort (solver.py)
+        pad = sub + 1
+        ncx = int(math.floor((domain.xmax - domain.xmin) / cell)) + 1 + 2 * pad
+        ncy = int(math.floor((domain.ymax - domain.ymin) / cell)) + 1 + 2 * pad
+        return cls(x0=domain.xmin - pad * cell, y0=domain.ymin - pad * cell, cell=cell, sub=sub,
                    ncx=ncx, ncy=ncy, xmin=domain.xmin, xmax=domain.xmax, ymin=domain.ymin,
                    ymax=domain.ymax)
 
@@ -144,6 +152,32 @@ def permute_vec(dest: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types
         dst[dest[i]] = src[i]
 
 
+def _direct(kernel, *args):
+    kernel(*args)
+
+
+DISPLACEMENT_BLOCK = 256      # particles per thread-local maximum (one atomic per block)
+NOT_FINITE = 1e30             # displacement reported for a NaN position: forces a sort, which parks it
+
+
+@ti.kernel
+def max_displacement(x: ti.types.ndarray(), x_ref: ti.types.ndarray(), kind: ti.types.ndarray(),
+                     out: ti.types.ndarray()):
+    """out[0] = max over fluid particles of |x - x_ref|^2 (x_ref: positions at the last sort)."""
+    out[0] = 0.0
+    n = x.shape[0]
+    for b in range((n + DISPLACEMENT_BLOCK - 1) // DISPLACEMENT_BLOCK):
+        m = 0.0
+        for i in range(b * DISPLACEMENT_BLOCK, ti.min((b + 1) * DISPLACEMENT_BLOCK, n)):
+            if kind[i] == FLUID:
+                d = x[i] - x_ref[i]
+                d2 = d.dot(d)
+                if not d2 < NOT_FINITE:
+                    d2 = NOT_FINITE
+                m = ti.max(m, d2)
+        ti.atomic_max(out[0], m)
+
+
 class Grid:
     """The grid arrays for one scene; ``sort(state)`` reorders a state by cell."""
 
@@ -162,13 +196,15 @@ class Grid:
         self.n_out = ti.ndarray(ti.i32, 1)
         self.n_out.fill(0)
 
-    def build(self, x, kind) -> None:
-        """Count, scan and compute every particle's place in cell order."""
+    def build(self, x, kind, launch=None) -> None:
+        """Count, scan and compute every particle's place in cell order; ``launch(kernel,
+        *args)`` runs the kernels (directly by default, or a ``replay.Launcher``)."""
+        launch = launch or _direct
         s = self.spec
-        count_cells(x, kind, self.cell_of, self.rank, self.count, self.n_out, s.x0, s.y0, 1.0 / s.cell,
-                    s.ncx, s.xmin, s.xmax, s.ymin, s.ymax)
-        exclusive_scan(self.count, self.start, self.row_sum, s.ncx, s.ncy)
-        destinations(self.cell_of, self.rank, self.start, self.order, self.dest, s.ncells)
+        launch(count_cells, x, kind, self.cell_of, self.rank, self.count, self.n_out, s.x0, s.y0,
+               1.0 / s.cell, s.ncx, s.xmin, s.xmax, s.ymin, s.ymax)
+        launch(exclusive_scan, self.count, self.start, self.row_sum, s.ncx, s.ncy)
+        launch(destinations, self.cell_of, self.rank, self.start, self.order, self.dest, s.ncells)
 
     def permute(self, src, dst) -> None:
         permute_vec(self.dest, src, dst)

@@ -23,7 +23,7 @@ def start_half_step(v: nd, v_half: nd, rho: nd, rho_half: nd, dv: nd, drho: nd, 
 
 @ti.kernel
 def leapfrog_step(x: nd, v: nd, v_half: nd, rho: nd, rho_half: nd, p: nd, dv: nd, drho: nd,
-                  kind: nd, dt: float, rho0: float, b: float, gamma: float):
+                  kind: nd, dt: float, rho0: float, b: float, gamma: float, gamma_int: ti.i32):
     for i in range(x.shape[0]):
         if kind[i] == FLUID:
             a, r = dv[i], drho[i]
@@ -32,4 +32,4 @@ def leapfrog_step(x: nd, v: nd, v_half: nd, rho: nd, rho_half: nd, p: nd, dv: nd
             x[i] += dt * v_half[i]                    # eq. (10)
             v[i] = v_half[i] + 0.5 * dt * a           # eq. (11)
             rho[i] = rho_half[i] + 0.5 * dt * r       # eq. (12)
-            p[i] = tait_pressure(rho[i], rho0, b, gamma)   # eq. (4)
+            p[i] = tait_pressure(rho[i], rho0, b, gamma, gamma_int)   # eq. (4)

@@ -11,7 +11,7 @@ Pressures are gauge pressures (0 at the free surface).
 
 import taichi as ti
 
-from .grid import FLUID, stencil_row
+from .grid import FLUID, STENCIL_SUB as SUB, stencil_row
 from .physics import kernel_w
 
 nd = ti.types.ndarray()
@@ -19,14 +19,14 @@ nd = ti.types.ndarray()
 
 @ti.kernel
 def sample_sensors(sensor_x: nd, out: nd, slot: ti.i32, x: nd, rho: nd, p: nd, kind: nd, start: nd,
-                   x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
+                   x0: float, y0: float, inv_cell: float, ncx: ti.i32,
                    support2: float, inv_h2: float, norm: float, gravity: float, correction: float):
     for s in range(sensor_x.shape[0]):
         xs = sensor_x[s]
         sum_w = 0.0
         sum_pw = 0.0
-        for dy in ti.static(range(-sub, sub + 1)):
-            lo, hi = stencil_row(start, xs, x0, y0, inv_cell, ncx, dy, sub)
+        for dy in ti.static(range(-SUB, SUB + 1)):
+            lo, hi = stencil_row(start, xs, x0, y0, inv_cell, ncx, dy, SUB)
             for j in range(lo, hi):
                 if kind[j] == FLUID:
                     x_sj = xs - x[j]

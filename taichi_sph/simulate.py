@@ -339,8 +339,8 @@ class _LastGood:
         self.step: int | None = None
 
     def take(self, solver) -> None:
-        from .solver import permute_state
-        permute_state(self.ident, *solver.s.arrays(), *self.state.arrays())
+        from .solver import permute
+        permute(self.ident, solver.s, self.state)
         self.step = solver.step_count
 
     def fluid_arrays(self) -> dict[str, np.ndarray]:

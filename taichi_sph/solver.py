@@ -9,9 +9,17 @@ One step (state n -> n+1), in the order of the paper's section 2:
   5. the leapfrog update, eqs. (8)-(12) (``integrator.py``).
 Arrays are Taichi ndarrays passed to kernels as arguments, so kernels compile once for any
 scene size and the offline cache serves later runs. Fluid and wall particles share one set of
-arrays (``kind`` tells them apart) and are re-sorted by cell every step.
+arrays (``kind`` tells them apart), sorted by cell.
+
+The sort is redone only when it is due (Verlet's skin): the grid's cells are ``skin`` wider
+than R h / 3, so a stencil still holds every neighbour within R h while no particle has moved
+more than ``skin`` since the last sort. After each step one kernel finds the largest such
+displacement; when it reaches the skin, the next step sorts first. The sums see exactly the
+same neighbours as with a sort every step; only their order differs. ``skin=0`` sorts every
+step. The launches of a step run as two recorded compute graphs (``replay.py``).
 """
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,8 +27,9 @@ import taichi as ti
 
 from . import integrator, rates, sensors, walls
 from .config import Scene
-from .grid import FLUID, GONE, WALL, Grid, GridSpec
-from .physics import kernel_norm, kernel_table_np, kernel_table_scale, tait_b
+from .grid import FLUID, GONE, STENCIL_SUB, WALL, Grid, GridSpec, max_displacement
+from .replay import Launcher
+from .physics import kernel_norm, kernel_table_np, kernel_table_scale, tait_b, whole_exponent
 from .scene import build_domain, build_particles, build_sensors
 
 nd = ti.types.ndarray()
@@ -32,7 +41,10 @@ STATE_FIELDS = STATE_VEC + STATE_SCALAR + STATE_INT
 # A fluid particle centre more than this x dx past a wall's inner face counts as behind the
 # wall (the first dummy layer's centres sit dx/2 behind the face).
 BEHIND_WALL_TOLERANCE = 0.25
-GRID_SUBDIVISION = 3      # grid cells per kernel support radius: cells of h, 7 x 7 stencil (7 % faster than 3 x 3 cells of 3h, tools/benchmark.py)
+# Verlet skin of the neighbour grid, x h: the grid is re-sorted when a particle has moved this
+# far since the last sort. Larger sorts less often but widens every stencil; 0 sorts every
+# step. Chosen with tools/benchmark.py --skin.
+NEIGHBOUR_SKIN = 0.3
 
 
 class State:
@@ -45,6 +57,7 @@ class State:
             setattr(self, name, ti.ndarray(real, shape=n))
         for name in STATE_INT:
             setattr(self, name, ti.ndarray(ti.i32, shape=n))
+        self.x_ref = ti.Vector.ndarray(2, real, shape=n)     # positions at the last sort
 
     def arrays(self):
         return [getattr(self, k) for k in STATE_FIELDS]
@@ -52,10 +65,13 @@ class State:
 
 @ti.kernel
 def permute_state(dest: nd, x: nd, v: nd, vh: nd, rho: nd, rhoh: nd, p: nd, m: nd, kind: nd, pid: nd,
-                  x2: nd, v2: nd, vh2: nd, rho2: nd, rhoh2: nd, p2: nd, m2: nd, kind2: nd, pid2: nd):
+                  x2: nd, v2: nd, vh2: nd, rho2: nd, rhoh2: nd, p2: nd, m2: nd, kind2: nd, pid2: nd,
+                  x_ref2: nd):
+    """State 2 = state in the order ``dest``, with its sort positions x_ref2 = x."""
     for i in range(dest.shape[0]):
         d = dest[i]
         x2[d] = x[i]
+        x_ref2[d] = x[i]
         v2[d] = v[i]
         vh2[d] = vh[i]
         rho2[d] = rho[i]
@@ -98,6 +114,11 @@ def check_state(x: nd, v: nd, rho: nd, kind: nd, diag: nd, rho0: float, length: 
                     ti.atomic_add(diag[4], 1.0)
 
 
+def permute(dest, src: State, dst: State, launch=None) -> None:
+    """dst = src reordered by ``dest`` (``dst.x_ref`` = the positions: dst is freshly sorted)."""
+    (launch or (lambda k, *a: k(*a)))(permute_state, dest, *src.arrays(), *dst.arrays(), dst.x_ref)
+
+
 FRAME_ARRAYS = (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("density", "rho"),
                 ("kind", "kind"), ("mass", "mass"))
 
@@ -136,6 +157,7 @@ class Params:
     rho0: float
     b: float
     gamma: float
+    gamma_int: int        # gamma when it is a whole number, else 0 (physics.tait_pressure)
     volume: float
     dt: float
     wall_p_min: float
@@ -147,7 +169,8 @@ class Params:
         return cls(h=d.h, support2=d.support ** 2, inv_h2=1.0 / d.h ** 2, norm=kernel_norm(d.h),
                    alpha=n.alpha, alpha_wall=n.alpha * n.alpha_wall_factor, c0=d.c0,
                    eps_h2=n.viscosity_epsilon * d.h ** 2, gravity=f.gravity, rho0=f.rho0,
-                   b=tait_b(f.rho0, d.c0, f.gamma), gamma=f.gamma, volume=d.particle_volume, dt=d.dt,
+                   b=tait_b(f.rho0, d.c0, f.gamma), gamma=f.gamma,
+                   gamma_int=whole_exponent(f.gamma), volume=d.particle_volume, dt=d.dt,
                    wall_p_min=0.0 if n.clamp_wall_pressure else -tait_b(f.rho0, d.c0, f.gamma),
                    tab_scale=kernel_table_scale(d.h))
 
@@ -159,7 +182,8 @@ class Solver:
     >>> while solver.step_count < n: solver.step()
     """
 
-    def __init__(self, scene: Scene, is_cpu: bool = True, grid_sub: int = GRID_SUBDIVISION):
+    def __init__(self, scene: Scene, is_cpu: bool = True, use_graphs: bool = True,
+                 skin: float = NEIGHBOUR_SKIN):
         self.scene = scene
         self.prm = Params.from_scene(scene)
         self.real = ti.f64 if scene.numerics.precision == "f64" else ti.f32
@@ -170,8 +194,12 @@ class Solver:
         self.wall_x0 = parts.wall_x
         self.fluid_mass0 = parts.fluid_mass
         self.sensor_layout = build_sensors(scene)
-        self.grid = Grid(GridSpec.for_domain(build_domain(scene), scene.derived().support, grid_sub),
-                         self.n)
+        self.skin = skin * self.prm.h
+        self.grid = Grid(GridSpec.for_domain(build_domain(scene), scene.derived().support + self.skin,
+                                             STENCIL_SUB), self.n)
+        self.displacement2 = ti.ndarray(self.real, shape=1)   # max |x - x_ref|^2 after the last step
+        self._sort_due = True
+        self.n_sorts = 0
         self.s = State(self.n, self.real)      # the current state
         self.s2 = State(self.n, self.real)     # the sort's target, swapped with s
         self.dv = ti.Vector.ndarray(2, self.real, shape=self.n)
@@ -193,6 +221,9 @@ class Solver:
         self._load_initial(parts)
         self.step_count = 0
         self.started = False
+        self.launch = Launcher()
+        self.use_graphs = use_graphs
+        self._sequences: dict = {}
 
     # ------------------------------------------------------------------ set-up
     def _load_initial(self, parts) -> None:
@@ -215,38 +246,37 @@ class Solver:
 
     def _grid_args(self):
         g = self.grid.spec
-        return (g.x0, g.y0, 1.0 / g.cell, g.ncx, g.sub)
+        return (g.x0, g.y0, 1.0 / g.cell, g.ncx)
 
     # ------------------------------------------------------------------ the pieces of a step
     def sort(self) -> None:
-        self.grid.build(self.s.x, self.s.kind)
-        permute_state(self.grid.dest, *self.s.arrays(), *self.s2.arrays())
+        self.grid.build(self.s.x, self.s.kind, self.launch)
+        permute(self.grid.dest, self.s, self.s2, self.launch)
         self.s, self.s2 = self.s2, self.s
 
     def extrapolate_walls(self) -> None:
         s, q = self.s, self.prm
-        walls.extrapolate_wall_pressure(s.x, s.rho, s.p, s.mass, s.kind, self.grid.start, *self._grid_args(),
-                                        q.support2, self.table, q.tab_scale, q.norm, q.gravity, q.rho0, q.b, q.gamma,
-                                        q.volume, q.wall_p_min)
+        self.launch(walls.extrapolate_wall_pressure, s.x, s.rho, s.p, s.mass, s.kind, self.grid.start,
+                    *self._grid_args(), q.support2, self.table, q.tab_scale, q.norm, q.gravity, q.rho0, q.b,
+                    q.gamma, q.volume, q.wall_p_min)
 
     def shepard(self) -> None:
         s, q = self.s, self.prm
         rates.shepard_density(s.x, s.rho, s.mass, s.kind, self.grid.start, self.rho_tmp, *self._grid_args(),
                               q.support2, q.inv_h2, q.norm, self.table, q.tab_scale)
-        rates.apply_shepard(s.rho, s.rho_half, s.p, s.kind, self.rho_tmp, q.rho0, q.b, q.gamma)
+        rates.apply_shepard(s.rho, s.rho_half, s.p, s.kind, self.rho_tmp, q.rho0, q.b, q.gamma, q.gamma_int)
 
     def compute_rates(self) -> None:
         s, q = self.s, self.prm
-        rates.pair_terms(s.rho, s.p, s.mass, self.vol, self.p_rho2)
-        rates.fluid_rates(s.x, s.v, s.rho, self.vol, self.p_rho2, s.mass, s.kind, self.grid.start, self.dv, self.drho,
-                          *self._grid_args(), q.h, q.support2, q.inv_h2, q.norm, self.table, q.tab_scale,
-                          q.alpha, q.alpha_wall,
-                          q.c0, q.eps_h2, q.gravity)
+        self.launch(rates.pair_terms, s.rho, s.p, s.mass, self.vol, self.p_rho2)
+        self.launch(rates.fluid_rates, s.x, s.v, s.rho, self.vol, self.p_rho2, s.mass, s.kind, self.grid.start,
+                    self.dv, self.drho, *self._grid_args(), q.h, q.support2, q.inv_h2, q.norm, self.table,
+                    q.tab_scale, q.alpha, q.alpha_wall, q.c0, q.eps_h2, q.gravity)
 
     def integrate(self) -> None:
         s, q = self.s, self.prm
-        integrator.leapfrog_step(s.x, s.v, s.v_half, s.rho, s.rho_half, s.p, self.dv, self.drho, s.kind,
-                                 q.dt, q.rho0, q.b, q.gamma)
+        self.launch(integrator.leapfrog_step, s.x, s.v, s.v_half, s.rho, s.rho_half, s.p, self.dv, self.drho,
+                    s.kind, q.dt, q.rho0, q.b, q.gamma, q.gamma_int)
 
     def sample_sensors(self, slot: int) -> None:
         if self.n_sensors == 0:
@@ -271,18 +301,67 @@ class Solver:
         """Advance from step n to n+1; sample the sensors at state n into ``sensor_slot`` if >= 0."""
         if not self.started:
             self.start()
+            self.extrapolate_walls()
+            self.n_sorts += 1
+        elif self._sort_due:
+            self._replay("sort+walls", self._sort_and_walls)
+            self.n_sorts += 1
         else:
-            self.sort()
-        self.extrapolate_walls()
+            self._replay("walls", self.extrapolate_walls)
         k = self.scene.numerics.shepard_interval
         if k > 0 and self.step_count > 0 and self.step_count % k == 0:
             self.shepard()
             self.extrapolate_walls()
         if sensor_slot >= 0:
             self.sample_sensors(sensor_slot)
+        self._replay("rates+integrate", self._rates_and_integrate)
+        self.step_count += 1
+        self._sort_due = self._moved_past_skin()
+
+    def _sort_and_walls(self) -> None:
+        self.sort()
+        self.extrapolate_walls()
+
+    def _rates_and_integrate(self) -> None:
         self.compute_rates()
         self.integrate()
-        self.step_count += 1
+        self.check_displacement()
+
+    def check_displacement(self) -> None:
+        """The largest move since the last sort, for the next step to decide on sorting."""
+        if self.skin > 0.0:
+            self.launch(max_displacement, self.s.x, self.s.x_ref, self.s.kind, self.displacement2)
+
+    def _moved_past_skin(self) -> bool:
+        """Whether a particle has moved a skin since the last sort (always, with no skin)."""
+        return self.skin <= 0.0 or float(self.displacement2[0]) >= self.skin ** 2
+
+    def _replay(self, name: str, fn) -> None:
+        """Run ``fn``'s launches, from a recorded graph when graphs are on (``replay.py``).
+
+        A graph holds the arrays it was recorded with, so there is one per state buffer; the
+        Python side of ``fn`` (the swap of ``s`` and ``s2`` after a sort) is redone after each run.
+        """
+        if not self.use_graphs:
+            fn()
+            return
+        key = (name, id(self.s))
+        if key not in self._sequences:
+            before = (self.s, self.s2)
+            try:
+                seq = self.launch.record(fn)
+            except Exception as exc:          # a backend without compute graphs: launch directly
+                self.s, self.s2 = before
+                warnings.warn(f"compute graphs unavailable ({exc}); launching kernels one by one",
+                              stacklevel=2)
+                self.use_graphs = False
+                fn()
+                return
+            self._sequences[key] = (seq, (self.s, self.s2))
+            self.s, self.s2 = before
+        seq, after = self._sequences[key]
+        seq.run()
+        self.s, self.s2 = after
 
     # ------------------------------------------------------------------ host copies
     def check(self) -> Diagnostics:
@@ -301,14 +380,27 @@ class Solver:
         return self.sensor_buf.to_numpy()[:n, : self.n_sensors]
 
     def state_numpy(self) -> dict[str, np.ndarray]:
-        """Everything needed to continue the run, in the current (cell) order."""
-        return {k: getattr(self.s, k).to_numpy() for k in STATE_FIELDS}
+        """Everything needed to continue the run, in the current (cell) order, with the
+        positions of the last sort (``x_ref``), from which the grid is rebuilt as it was."""
+        out = {k: getattr(self.s, k).to_numpy() for k in STATE_FIELDS}
+        out["x_ref"] = self.s.x_ref.to_numpy()
+        return out
 
     def load_state(self, arrays: dict[str, np.ndarray], step_count: int) -> None:
+        """Continue from ``state_numpy()``'s arrays; without ``x_ref`` the next step sorts."""
         for k in STATE_FIELDS:
             getattr(self.s, k).from_numpy(np.ascontiguousarray(arrays[k]))
         self.step_count = int(step_count)
         self.started = True
+        if "x_ref" in arrays:
+            # the state is in the cell order of x_ref: binning x_ref again restores the grid
+            # of the last sort exactly (no permutation), so the run goes on as if never stopped
+            self.s.x_ref.from_numpy(np.ascontiguousarray(arrays["x_ref"]))
+            self.grid.build(self.s.x_ref, self.s.kind)
+            self.check_displacement()
+            self._sort_due = self._moved_past_skin()
+        else:
+            self._sort_due = True
 
     def mean_neighbours(self) -> float:
         """Mean number of particles (fluid and wall) within the support of a fluid particle."""

@@ -15,7 +15,7 @@ tank at rest, so the paper's unclamped form stays the default.
 
 import taichi as ti
 
-from .grid import FLUID, WALL, stencil_row
+from .grid import FLUID, WALL, STENCIL_SUB as SUB, stencil_row
 from .physics import kernel_w_tab, tait_density
 
 nd = ti.types.ndarray()
@@ -23,7 +23,7 @@ nd = ti.types.ndarray()
 
 @ti.kernel
 def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: nd,
-                              x0: float, y0: float, inv_cell: float, ncx: ti.i32, sub: ti.template(),
+                              x0: float, y0: float, inv_cell: float, ncx: ti.i32,
                               support2: float, table: nd, tab_scale: float, norm: float, gravity: float,
                               rho0: float, b: float, gamma: float, volume: float, p_min: float):
     for i in range(x.shape[0]):
@@ -31,8 +31,8 @@ def extrapolate_wall_pressure(x: nd, rho: nd, p: nd, mass: nd, kind: nd, start: 
             xi = x[i]
             sum_w = 0.0
             sum_pw = 0.0
-            for dy in ti.static(range(-sub, sub + 1)):
-                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy, sub)
+            for dy in ti.static(range(-SUB, SUB + 1)):
+                lo, hi = stencil_row(start, xi, x0, y0, inv_cell, ncx, dy, SUB)
                 for j in range(lo, hi):
                     if kind[j] == FLUID:
                         x_wf = xi - x[j]

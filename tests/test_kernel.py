@@ -81,7 +81,7 @@ def test_taichi_functions_match_their_numpy_twins(ti_cpu):
     h, rho0, c0, gamma = 0.01, 1000.0, 24.0, 7.0
     r = np.linspace(0.0, 2.9 * h, 17)
     rho = np.linspace(980.0, 1020.0, 17)
-    out = ti.ndarray(ti.f32, shape=(17, 4))
+    out = ti.ndarray(ti.f32, shape=(17, 5))
 
     @ti.kernel
     def fill(out: ti.types.ndarray(), r: ti.types.ndarray(), rho: ti.types.ndarray(),
@@ -90,8 +90,9 @@ def test_taichi_functions_match_their_numpy_twins(ti_cpu):
             w = kernel_w(r[i] * r[i], inv_h2, norm)
             out[i, 0] = w
             out[i, 1] = kernel_grad_factor(w, inv_h2) * r[i]
-            p = tait_pressure(rho[i], 1000.0, b, 7.0)
+            p = tait_pressure(rho[i], 1000.0, b, 7.0, 7)
             out[i, 2] = p
+            out[i, 4] = tait_pressure(rho[i], 1000.0, b, 7.0, 0)      # by pow
             out[i, 3] = tait_density(p, 1000.0, b, 7.0)
 
     fill(out, r.astype(np.float32), rho.astype(np.float32), 1 / h ** 2, kernel_norm(h), tait_b(rho0, c0, gamma))
@@ -100,6 +101,12 @@ def test_taichi_functions_match_their_numpy_twins(ti_cpu):
     np.testing.assert_allclose(o[:, 1], kernel_grad_np(np.c_[r, 0 * r], h)[:, 0], rtol=1e-5, atol=1e-3)
     np.testing.assert_allclose(o[:, 2], tait_pressure_np(rho, rho0, c0, gamma), rtol=2e-4, atol=2.0)
     np.testing.assert_allclose(o[:, 3], rho, rtol=1e-5)
+    np.testing.assert_allclose(o[:, 4], o[:, 2], rtol=1e-5, atol=0.05)
+
+
+def test_whole_exponent():
+    from taichi_sph.physics import whole_exponent
+    assert whole_exponent(7.0) == 7 and whole_exponent(7.5) == 0 and whole_exponent(1e308) == 0
 
 
 def test_tabulated_kernel_matches_eq1():

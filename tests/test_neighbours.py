@@ -1,0 +1,115 @@
+"""The step's launch graphs and the neighbour grid's skin (sorting only when it is due)."""
+import numpy as np
+import pytest
+
+from taichi_sph.config import load_scene
+
+
+def _scene(configs_dir, dx=0.02):
+    return load_scene(configs_dir / "lobovsky_03.toml", [f"numerics.dx={dx}"])
+
+
+def _by_id(solver, array) -> np.ndarray:
+    """A per-particle array of the solver (in cell order) put in particle-id order."""
+    pid = solver.s.pid.to_numpy()
+    out = np.empty_like(array)
+    out[pid] = array
+    return out
+
+
+def test_graphs_replay_the_direct_launches_bit_for_bit(ti_cpu, configs_dir):
+    from taichi_sph.solver import Solver
+    scene = _scene(configs_dir)
+    a, b = Solver(scene, use_graphs=True), Solver(scene, use_graphs=False)
+    for k in range(60):
+        a.step(k % 5 == 0 and 0 or -1)
+        b.step(k % 5 == 0 and 0 or -1)
+    assert a.use_graphs and a._sequences            # the graphs did run
+    sa, sb = a.state_numpy(), b.state_numpy()
+    for key in sa:
+        np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
+    np.testing.assert_array_equal(a.read_sensor_buffer(1), b.read_sensor_buffer(1))
+    assert a.n_sorts == b.n_sorts
+
+
+def test_a_stale_grid_finds_every_neighbour(ti_cpu, configs_dir):
+    """Between sorts, the walls and rates from the stale grid equal those after a fresh sort.
+
+    The flow is run until the particles have moved most of a skin since the last sort, the
+    widest the grid is ever let go; then the same state is sorted and evaluated again."""
+    from taichi_sph.solver import Solver
+    solver = Solver(_scene(configs_dir, 0.015))
+    fluid = slice(0, solver.n_fluid)
+    worst = 0.0
+    for k in range(1500):
+        solver.step()
+        moved = float(solver.displacement2[0]) ** 0.5 / solver.skin
+        if 0.7 < moved < 1.0 and solver.step_count > 600:
+            worst = moved
+            break
+    assert worst > 0.7, "the flow never moved most of a skin between sorts"
+    sorts = solver.n_sorts
+
+    def walls_and_rates():
+        solver.extrapolate_walls()
+        solver.compute_rates()
+        return (_by_id(solver, solver.s.p.to_numpy()), _by_id(solver, solver.dv.to_numpy()),
+                _by_id(solver, solver.drho.to_numpy()))
+
+    stale = walls_and_rates()
+    solver.sort()
+    fresh = walls_and_rates()
+    assert solver.n_sorts == sorts           # sort() itself does not count; nothing else sorted
+    p_scale = np.abs(fresh[0]).max()
+    np.testing.assert_allclose(stale[0], fresh[0], rtol=0, atol=1e-5 * p_scale)     # wall pressure too
+    a_scale = np.abs(fresh[1][fluid]).max()
+    np.testing.assert_allclose(stale[1][fluid], fresh[1][fluid], rtol=0, atol=1e-5 * a_scale)
+    d_scale = np.abs(fresh[2][fluid]).max()
+    np.testing.assert_allclose(stale[2][fluid], fresh[2][fluid], rtol=0, atol=1e-5 * d_scale)
+
+
+def test_the_grid_is_sorted_only_when_due(ti_cpu, configs_dir):
+    from taichi_sph.solver import Solver
+    scene = _scene(configs_dir)
+    lazy, eager = Solver(scene), Solver(scene, skin=0.0)
+    for _ in range(300):
+        lazy.step()
+        eager.step()
+        assert float(lazy.displacement2[0]) < lazy.skin ** 2 or lazy._sort_due
+    assert eager.n_sorts == 300
+    assert 1 <= lazy.n_sorts < 150
+    # the same neighbours, summed in another order: the runs agree to round-off
+    xa, xb = (_by_id(s, s.s.x.to_numpy())[: s.n_fluid] for s in (lazy, eager))
+    assert np.abs(xa - xb).max() < 1e-3 * scene.numerics.dx
+
+
+def test_a_position_gone_bad_forces_a_sort_that_parks_it(ti_cpu, configs_dir):
+    from taichi_sph.grid import GONE
+    from taichi_sph.solver import Solver
+    solver = Solver(_scene(configs_dir))
+    for _ in range(3):
+        solver.step()
+    st = solver.state_numpy()
+    i = int(np.nonzero(st["kind"] == 0)[0][0])
+    st["x"][i] = np.nan
+    solver.load_state(st, solver.step_count)
+    assert solver._sort_due
+    solver.step()
+    assert solver.check().gone == 1
+    assert (solver.s.kind.to_numpy() == GONE).sum() == 1
+
+
+def test_a_state_without_sort_positions_sorts_first(ti_cpu, configs_dir):
+    """Older checkpoints have no x_ref: the next step sorts, and the run goes on."""
+    from taichi_sph.solver import Solver
+    solver = Solver(_scene(configs_dir))
+    for _ in range(5):
+        solver.step()
+    st = solver.state_numpy()
+    st.pop("x_ref")
+    other = Solver(_scene(configs_dir))
+    other.load_state(st, solver.step_count)
+    assert other._sort_due
+    n = other.n_sorts
+    other.step()
+    assert other.n_sorts == n + 1 and other.check().non_finite == 0
