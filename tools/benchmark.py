@@ -2,7 +2,12 @@
 
     python tools/benchmark.py [--config configs/lobovsky_03.toml] [--arch cpu|cuda|vulkan|metal|gpu]
                               [--steps N] [--set KEY=VALUE ...] [--threads N] [--json FILE]
+                              [--from-run RUN.h5 --at SECONDS] [--skin S] [--no-graphs]
     python tools/benchmark.py --scaling 1 2 4     # dx, dx/2, dx/4: 4x and 16x the particles
+
+From rest the particles barely move, so the neighbour grid is hardly ever re-sorted; a
+benchmark of a flow in motion starts from a saved frame with ``--from-run RUN.h5 --at 0.45``
+(the run of the same scene; the half-step values are taken equal to the frame's).
 
 Compilation and a warm-up come first and are reported apart; ``ti.sync()`` is called before
 every clock read. Prints backend, precision, particle counts, mean neighbours, wall seconds,
@@ -17,6 +22,7 @@ import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -31,25 +37,70 @@ def _sync():
     ti.sync()
 
 
+CHUNKS = 5          # timings are medians over this many chunks: a shared machine's hiccups fall out
+
+
 def _timed(fn, n: int) -> float:
-    _sync()
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    _sync()
-    return (time.perf_counter() - t0) / n
+    """Seconds per call of ``fn``: the median over CHUNKS chunks of about n / CHUNKS calls."""
+    per = max(n // CHUNKS, 1)
+    times = []
+    for _ in range(CHUNKS):
+        _sync()
+        t0 = time.perf_counter()
+        for _ in range(per):
+            fn()
+        _sync()
+        times.append((time.perf_counter() - t0) / per)
+    return statistics.median(times)
 
 
-def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None) -> dict:
+def load_frame(solver, run: Path, at: float) -> float:
+    """Put the fluid of the frame of ``run`` nearest to ``at`` seconds into the solver; its time."""
+    import numpy as np
+    from taichi_sph.runfile import RunFile
+
+    rf = RunFile(run)
+    try:
+        k = int(np.argmin(np.abs(rf.frame_times - at)))
+        f = rf.frame(k)
+    finally:
+        rf.close()
+    if len(f["position"]) != solver.n_fluid:
+        raise SystemExit(f"{run}: {len(f['position'])} fluid particles, the scene has {solver.n_fluid}")
+    st = solver.state_numpy()                 # before start(): id order, fluid first
+    nf = solver.n_fluid
+    st.pop("x_ref")
+    for key, name in (("x", "position"), ("v", "velocity"), ("v_half", "velocity"), ("rho", "density"),
+                      ("rho_half", "density"), ("p", "pressure")):
+        st[key][:nf] = f[name]
+    solver.load_state(st, int(f["step"]))
+    return float(f["time"])
+
+
+def _as_step_runs_it(solver, fn):
+    """``fn``'s launches as the step runs them (one recorded graph), the solver left as it was."""
+    if not solver.use_graphs:
+        return fn
+    before = (solver.s, solver.s2)
+    seq = solver.launch.record(fn)
+    solver.s, solver.s2 = before
+    return seq.run
+
+
+def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None,
+              from_run: Path | None = None, at: float = 0.0, skin: float | None = None,
+              graphs: bool = True) -> dict:
     from taichi_sph import backend
     from taichi_sph.config import load_scene
 
     scene = load_scene(config, overrides)
     t0 = time.perf_counter()
     info = backend.init(arch, scene.numerics.precision, threads=threads)
-    from taichi_sph.solver import Solver
+    from taichi_sph.solver import NEIGHBOUR_SKIN, Solver
 
-    solver = Solver(scene, is_cpu=info["is_cpu"])
+    skin = NEIGHBOUR_SKIN if skin is None else skin
+    solver = Solver(scene, is_cpu=info["is_cpu"], use_graphs=graphs, skin=skin)
+    start_time = load_frame(solver, from_run, at) if from_run else 0.0
     solver.start()
     for k in range(5):                         # compiles every kernel of a step
         solver.step(0 if k == 0 else -1)
@@ -60,20 +111,31 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         solver.step(0 if k % 5 == 0 else -1)
     _sync()
     interval = scene.sensors.interval
+    sorts0 = solver.n_sorts
+    chunk_s = []
     t0, c0 = time.perf_counter(), time.process_time()
-    for k in range(steps):
-        solver.step(0 if k % interval == 0 else -1)
-    _sync()
+    for c in range(CHUNKS):
+        _sync()
+        tc = time.perf_counter()
+        for k in range(c * steps // CHUNKS, (c + 1) * steps // CHUNKS):
+            solver.step(0 if k % interval == 0 else -1)
+        _sync()
+        chunk_s.append((time.perf_counter() - tc) / ((c + 1) * steps // CHUNKS - c * steps // CHUNKS))
     wall = time.perf_counter() - t0
+    sorts = solver.n_sorts - sorts0
+    step_s = statistics.median(chunk_s)        # the headline: the median chunk's seconds per step
     cpu = time.process_time() - c0       # CPU seconds of all threads: what other jobs cannot inflate
     n_rep = max(10, min(200, steps // 5))
+    timed = lambda fn, n: _timed(_as_step_runs_it(solver, fn), n)
+    per_sort = timed(solver.sort, n_rep)
     parts = {
-        "neighbour grid": _timed(solver.sort, n_rep),
-        "wall extrapolation": _timed(solver.extrapolate_walls, n_rep),
-        "rates": _timed(solver.compute_rates, n_rep),
-        "integrator": _timed(solver.integrate, n_rep),
-        "sensors": _timed(lambda: solver.sample_sensors(0), n_rep) / interval,
-        "shepard": (_timed(solver.shepard, max(n_rep // 5, 5)) / max(scene.numerics.shepard_interval, 1)
+        "neighbour grid": per_sort * sorts / steps,       # a sort's cost, times sorts per step
+        "wall extrapolation": timed(solver.extrapolate_walls, n_rep),
+        "rates": timed(solver.compute_rates, n_rep),
+        "integrator": timed(solver.integrate, n_rep),
+        "skin check": timed(solver.check_displacement, n_rep),
+        "sensors": timed(lambda: solver.sample_sensors(0), n_rep) / interval,
+        "shepard": (timed(solver.shepard, max(n_rep // 5, 5)) / max(scene.numerics.shepard_interval, 1)
                     if scene.numerics.shepard_interval else 0.0),
     }
     total = sum(parts.values())
@@ -87,12 +149,14 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         "threads": info["threads"] if info["is_cpu"] else None,
         "precision": scene.numerics.precision, "n_fluid": solver.n_fluid, "n_wall": solver.n_wall,
         "mean_neighbours": neigh, "steps": steps, "wall_s": wall, "compile_s": compile_s,
-        "step_ms": wall / steps * 1e3,
+        "start_time_s": start_time, "skin_h": skin, "graphs": solver.use_graphs, "sorts": sorts,
+        "step_ms": step_s * 1e3, "mean_step_ms": wall / steps * 1e3,
+        "chunk_step_ms": [c * 1e3 for c in chunk_s], "sort_ms": per_sort * 1e3,
         "cpu_s": cpu, "cpu_ms_per_step": cpu / steps * 1e3,
         "fluid_particle_steps_per_cpu_s": solver.n_fluid * steps / cpu,
-        "particle_steps_per_s": n_all * steps / wall,
-        "fluid_particle_steps_per_s": solver.n_fluid * steps / wall,
-        "pair_interactions_per_s": solver.n_fluid * neigh * steps / wall,
+        "particle_steps_per_s": n_all / step_s,
+        "fluid_particle_steps_per_s": solver.n_fluid / step_s,
+        "pair_interactions_per_s": solver.n_fluid * neigh / step_s,
         "kernel_share": {k: v / total for k, v in parts.items()},
         "kernel_ms": {k: v * 1e3 for k, v in parts.items()},
         "peak_host_memory_mb": rss / 2 ** 20,
@@ -107,7 +171,12 @@ def report(r: dict) -> str:
         f"backend {r['arch']} (asked {r['requested_arch']})"
         + (f", {r['threads']} threads" if r["threads"] else "") + f", precision {r['precision']}",
         f"particles: {r['n_fluid']} fluid + {r['n_wall']} wall; mean neighbours {r['mean_neighbours']:.1f}",
-        f"{r['steps']} steps in {r['wall_s']:.2f} s ({r['step_ms']:.2f} ms/step); compile + set-up {r['compile_s']:.1f} s",
+        f"from t = {r['start_time_s']:.3f} s: {r['steps']} steps in {r['wall_s']:.2f} s; "
+        f"{r['step_ms']:.2f} ms/step (median of {len(r['chunk_step_ms'])} chunks: "
+        f"{min(r['chunk_step_ms']):.2f}-{max(r['chunk_step_ms']):.2f}; mean {r['mean_step_ms']:.2f}); "
+        f"compile + set-up {r['compile_s']:.1f} s",
+        f"neighbour grid re-sorted {r['sorts']} times (skin {r['skin_h']:g} h); "
+        f"compute graphs {'on' if r['graphs'] else 'off'}",
         f"CPU time {r['cpu_s']:.2f} s ({r['cpu_ms_per_step']:.2f} ms/step over all threads): "
         f"{r['fluid_particle_steps_per_cpu_s'] / 1e6:.2f} M fluid-particle-steps per CPU second"
         + (f", i.e. {r['fluid_particle_steps_per_cpu_s'] * r['threads'] / 1e6:.2f} M/s on {r['threads']} "
@@ -115,7 +184,7 @@ def report(r: dict) -> str:
         f"particle-steps/s: {r['particle_steps_per_s'] / 1e6:.2f} M all, "
         f"{r['fluid_particle_steps_per_s'] / 1e6:.2f} M fluid; "
         f"pair interactions/s: {r['pair_interactions_per_s'] / 1e6:.1f} M",
-        "time per kernel: " + ", ".join(f"{k} {100 * v:.1f} % ({r['kernel_ms'][k]:.2f} ms)"
+        f"one sort of the grid {r['sort_ms']:.2f} ms; time per step and kernel: " + ", ".join(f"{k} {100 * v:.1f} % ({r['kernel_ms'][k]:.2f} ms)"
                                         for k, v in r["kernel_share"].items()),
         f"peak host memory {r['peak_host_memory_mb']:.0f} MiB"
         + (f", device {r['peak_device_memory_mb']:.0f} MiB" if r["peak_device_memory_mb"] else
@@ -132,6 +201,10 @@ def main(argv=None) -> int:
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default 2)")
     p.add_argument("--json", type=Path)
+    p.add_argument("--from-run", type=Path, help="start from a frame of this run of the same scene")
+    p.add_argument("--at", type=float, default=0.0, help="time of that frame, s")
+    p.add_argument("--skin", type=float, default=None, help="neighbour-grid skin, x h (0: sort every step)")
+    p.add_argument("--no-graphs", action="store_true", help="launch kernels one by one")
     p.add_argument("--scaling", type=float, nargs="*", metavar="REFINE",
                    help="run at dx / REFINE for each value, each in its own process")
     a = p.parse_args(argv)
@@ -158,7 +231,8 @@ def main(argv=None) -> int:
         if a.json:
             a.json.write_text(json.dumps(rows, indent=2))
         return 0
-    r = benchmark(a.config, a.arch, a.steps, a.overrides, threads)
+    r = benchmark(a.config, a.arch, a.steps, a.overrides, threads, a.from_run, a.at, a.skin,
+                  not a.no_graphs)
     if a.json:
         text = json.dumps(r, indent=2)
         if str(a.json) == "/dev/stdout":

@@ -112,7 +112,7 @@ def main(argv=None) -> int:
         sigs[spec.key] = (factor, spec, V.Signals.load(rec))
     if a.bench_steps > 0:
         for key, (_, spec, _) in sigs.items():
-            bench[key] = _bench(spec, a.arch, a.threads, a.bench_steps)
+            bench[key] = _bench(spec, a.arch, a.threads, a.bench_steps, sigs[key][2].rec.path)
     finest_key = "lobovsky_03_dx2" if "lobovsky_03_dx2" in sigs else "lobovsky_03_dx3"
     finest = sigs[finest_key][2]
     tau = a.tau if a.tau else V.choose_tau(finest)[0]
@@ -143,12 +143,18 @@ def main(argv=None) -> int:
     return 0
 
 
-def _bench(spec, arch: str, threads: int, steps: int) -> float:
-    """ms per step of this setting from tools/benchmark.py (a fresh process, same machine)."""
+BENCH_AT = 0.45   # s: the benchmark starts from the run's frame here, the surge on the wall (T = 2.6)
+
+
+def _bench(spec, arch: str, threads: int, steps: int, run: Path) -> float:
+    """ms per step of this setting from tools/benchmark.py (a fresh process, same machine),
+    started from the run's own frame at BENCH_AT: in motion, the neighbour grid is re-sorted
+    as often as in the run's busiest part (from rest it hardly ever is)."""
     import json
     import subprocess
     cmd = [sys.executable, str(REPO / "tools" / "benchmark.py"), "--config", str(V.CONFIG_DIR / spec.config),
-           "--arch", arch, "--steps", str(steps), "--json", "/dev/stdout", "--threads", str(threads)]
+           "--arch", arch, "--steps", str(steps), "--json", "/dev/stdout", "--threads", str(threads),
+           "--from-run", str(run), "--at", str(BENCH_AT)]
     for o in spec.overrides:
         cmd += ["--set", o]
     res = subprocess.run(cmd, capture_output=True, text=True)
@@ -198,7 +204,8 @@ def _report(rows, cols, tau, exp, finest_key, path: Path) -> None:
              "Two times per run: *run wall s* is what the run itself took on this shared machine (often "
              "with other jobs on the same two cores, so it overstates the cost), *bench s* is the "
              "benchmark's ms per step for that setting, measured one setting after another in one "
-             "session, times the run's steps: the figure to compare.", "",
+             "session, from the run's own frame at t = %.2f s (the surge on the wall), times the run's "
+             "steps: the figure to compare." % BENCH_AT, "",
              "| run | status | particles | steps | run wall s | bench ms/step | bench s | P1 | P2 | P3 | P4 | X(1) | X(1.5) | X(2) | err vs exp | err vs finest |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
