@@ -113,3 +113,21 @@ def test_a_state_without_sort_positions_sorts_first(ti_cpu, configs_dir):
     n = other.n_sorts
     other.step()
     assert other.n_sorts == n + 1 and other.check().non_finite == 0
+
+
+def test_a_backend_without_graphs_falls_back_to_direct_launches(ti_cpu, configs_dir, monkeypatch):
+    from taichi_sph import replay
+    from taichi_sph.solver import Solver
+    scene = _scene(configs_dir)
+    ref = Solver(scene, use_graphs=False)
+
+    def refuse(self, fn):
+        raise RuntimeError("no compute graphs here")
+    monkeypatch.setattr(replay.Launcher, "record", refuse)
+    solver = Solver(scene)
+    with pytest.warns(UserWarning, match="compute graphs unavailable"):
+        for _ in range(10):
+            solver.step()
+            ref.step()
+    assert not solver.use_graphs
+    np.testing.assert_array_equal(solver.state_numpy()["x"], ref.state_numpy()["x"])
