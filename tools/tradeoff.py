@@ -180,7 +180,7 @@ def _plot(rows, path: Path) -> None:
                 ax[i].annotate(r["label"].split(",")[0] if factor == "resolution" else r["label"].split(", ", 1)[1],
                                (t, 100 * r[which]), fontsize=6, xytext=(3, 3), textcoords="offset points")
         ax[i].set_xscale("log")
-        ax[i].set_xlabel("run time on 2 CPU cores, s (from the benchmark)")
+        ax[i].set_xlabel("run time on 2 CPU cores, s")
         ax[i].set_ylabel("mean |relative error|, %")
         ax[i].set_title("against the experiment" if i == 0 else "against the finest run")
         ax[i].legend()
@@ -188,9 +188,8 @@ def _plot(rows, path: Path) -> None:
 
 
 def _time(r) -> float:
-    """The benchmark's full-run time where measured, else the run's own wall time."""
-    t = r.get("bench_run_s", float("nan"))
-    return t if math.isfinite(t) else r["wall_time_s"]
+    """The run's own wall time (what a user waits for, output included)."""
+    return r["wall_time_s"]
 
 
 def _report(rows, cols, tau, exp, finest_key, path: Path) -> None:
@@ -201,11 +200,12 @@ def _report(rows, cols, tau, exp, finest_key, path: Path) -> None:
              "T = 1, 1.5, 2 against the experiment, and of P1-P4 and the front against the finest run "
              "(`%s`)." % (tau, finest_key), "",
              "![wall time against error](tradeoff.png)", "",
-             "Two times per run: *run wall s* is what the run itself took on this shared machine (often "
-             "with other jobs on the same two cores, so it overstates the cost), *bench s* is the "
-             "benchmark's ms per step for that setting, measured one setting after another in one "
-             "session, from the run's own frame at t = %.2f s (the surge on the wall), times the run's "
-             "steps: the figure to compare." % BENCH_AT, "",
+             "Two times per run: *run wall s* is what the run itself took, sensors, frames and checks "
+             "included (the plot's axis; made one run after another on the otherwise idle machine, "
+             "so compare them only within one writing of this report), and *bench s*: the benchmark's "
+             "ms per step for that setting, measured one setting after another from the run's own frame "
+             "at t = %.2f s (the surge on the wall, the dearest part of a run), times the run's steps. "
+             "The shared machine moves single timings by up to 20 %%." % BENCH_AT, "",
              "| run | status | particles | steps | run wall s | bench ms/step | bench s | P1 | P2 | P3 | P4 | X(1) | X(1.5) | X(2) | err vs exp | err vs finest |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
