@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import taichi as ti
 
+from .replay import direct
 from .scene import Domain
 
 FLUID, WALL, GONE = 0, 1, 2  # particle kinds
@@ -152,10 +153,6 @@ def permute_vec(dest: ti.types.ndarray(), src: ti.types.ndarray(), dst: ti.types
         dst[dest[i]] = src[i]
 
 
-def _direct(kernel, *args):
-    kernel(*args)
-
-
 DISPLACEMENT_BLOCK = 256      # particles per thread-local maximum (one atomic per block)
 NOT_FINITE = 1e30             # displacement reported for a NaN position: forces a sort, which parks it
 
@@ -199,7 +196,7 @@ class Grid:
     def build(self, x, kind, launch=None) -> None:
         """Count, scan and compute every particle's place in cell order; ``launch(kernel,
         *args)`` runs the kernels (directly by default, or a ``replay.Launcher``)."""
-        launch = launch or _direct
+        launch = launch or direct
         s = self.spec
         launch(count_cells, x, kind, self.cell_of, self.rank, self.count, self.n_out, s.x0, s.y0,
                1.0 / s.cell, s.ncx, s.xmin, s.xmax, s.ymin, s.ymax)

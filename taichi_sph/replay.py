@@ -5,7 +5,7 @@ packing, about 20 us per ndarray argument on the project's 2-core machine: a tim
 eight launches cost 1.6-1.9 ms whatever the particle count (a 350-particle tank ran at
 1.95 ms a step). A compute graph does those checks once, when it is built; running it is a
 single call. The kernels, their arguments and their order are those of the direct launches,
-so the results are bit-for-bit the same (tests/test_replay.py).
+so the results are bit-for-bit the same (tests/test_neighbours.py).
 
     launch = Launcher()
     launch(kernel, a, b, 1.0)              # runs now
@@ -19,6 +19,11 @@ from __future__ import annotations
 
 import taichi as ti
 from taichi.lang._ndarray import Ndarray
+
+
+def direct(kernel, *args) -> None:
+    """Launch ``kernel`` now: the launcher of code that is never recorded."""
+    kernel(*args)
 
 
 class Launcher:

@@ -28,7 +28,7 @@ import taichi as ti
 from . import integrator, rates, sensors, walls
 from .config import Scene
 from .grid import FLUID, GONE, STENCIL_SUB, WALL, Grid, GridSpec, max_displacement
-from .replay import Launcher
+from .replay import Launcher, direct
 from .physics import kernel_norm, kernel_table_np, kernel_table_scale, tait_b, whole_exponent
 from .scene import build_domain, build_particles, build_sensors
 
@@ -116,7 +116,7 @@ def check_state(x: nd, v: nd, rho: nd, kind: nd, diag: nd, rho0: float, length: 
 
 def permute(dest, src: State, dst: State, launch=None) -> None:
     """dst = src reordered by ``dest`` (``dst.x_ref`` = the positions: dst is freshly sorted)."""
-    (launch or (lambda k, *a: k(*a)))(permute_state, dest, *src.arrays(), *dst.arrays(), dst.x_ref)
+    (launch or direct)(permute_state, dest, *src.arrays(), *dst.arrays(), dst.x_ref)
 
 
 FRAME_ARRAYS = (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("density", "rho"),
@@ -262,9 +262,10 @@ class Solver:
 
     def shepard(self) -> None:
         s, q = self.s, self.prm
-        rates.shepard_density(s.x, s.rho, s.mass, s.kind, self.grid.start, self.rho_tmp, *self._grid_args(),
-                              q.support2, q.inv_h2, q.norm, self.table, q.tab_scale)
-        rates.apply_shepard(s.rho, s.rho_half, s.p, s.kind, self.rho_tmp, q.rho0, q.b, q.gamma, q.gamma_int)
+        self.launch(rates.shepard_density, s.x, s.rho, s.mass, s.kind, self.grid.start, self.rho_tmp,
+                    *self._grid_args(), q.support2, q.inv_h2, q.norm, self.table, q.tab_scale)
+        self.launch(rates.apply_shepard, s.rho, s.rho_half, s.p, s.kind, self.rho_tmp, q.rho0, q.b, q.gamma,
+                    q.gamma_int)
 
     def compute_rates(self) -> None:
         s, q = self.s, self.prm
@@ -283,9 +284,8 @@ class Solver:
             return
         s, q = self.s, self.prm
         corr = 1.0 if self.scene.sensors.hydrostatic_correction else 0.0
-        sensors.sample_sensors(self.sensor_x, self.sensor_buf, slot, s.x, s.rho, s.p, s.kind,
-                               self.grid.start, *self._grid_args(), q.support2, q.inv_h2, q.norm,
-                               q.gravity, corr)
+        self.launch(sensors.sample_sensors, self.sensor_x, self.sensor_buf, slot, s.x, s.rho, s.p, s.kind,
+                    self.grid.start, *self._grid_args(), q.support2, q.inv_h2, q.norm, q.gravity, corr)
 
     # ------------------------------------------------------------------ stepping
     def start(self) -> None:
@@ -300,8 +300,7 @@ class Solver:
     def step(self, sensor_slot: int = -1) -> None:
         """Advance from step n to n+1; sample the sensors at state n into ``sensor_slot`` if >= 0."""
         if not self.started:
-            self.start()
-            self.extrapolate_walls()
+            self.start()                      # sorts and extrapolates the walls
             self.n_sorts += 1
         elif self._sort_due:
             self._replay("sort+walls", self._sort_and_walls)
@@ -347,21 +346,27 @@ class Solver:
             return
         key = (name, id(self.s))
         if key not in self._sequences:
-            before = (self.s, self.s2)
             try:
-                seq = self.launch.record(fn)
+                self._sequences[key] = self.record(fn)
             except Exception as exc:          # a backend without compute graphs: launch directly
-                self.s, self.s2 = before
                 warnings.warn(f"compute graphs unavailable ({exc}); launching kernels one by one",
                               stacklevel=2)
                 self.use_graphs = False
                 fn()
                 return
-            self._sequences[key] = (seq, (self.s, self.s2))
-            self.s, self.s2 = before
         seq, after = self._sequences[key]
         seq.run()
         self.s, self.s2 = after
+
+    def record(self, fn):
+        """``fn``'s launches as one graph, and the (s, s2) pair ``fn`` leaves behind; the solver
+        is left as it was (nothing runs)."""
+        before = (self.s, self.s2)
+        try:
+            seq = self.launch.record(fn)
+            return seq, (self.s, self.s2)
+        finally:
+            self.s, self.s2 = before
 
     # ------------------------------------------------------------------ host copies
     def check(self) -> Diagnostics:

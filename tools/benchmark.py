@@ -77,14 +77,9 @@ def load_frame(solver, run: Path, at: float) -> float:
     return float(f["time"])
 
 
-def _as_step_runs_it(solver, fn):
-    """``fn``'s launches as the step runs them (one recorded graph), the solver left as it was."""
-    if not solver.use_graphs:
-        return fn
-    before = (solver.s, solver.s2)
-    seq = solver.launch.record(fn)
-    solver.s, solver.s2 = before
-    return seq.run
+def _as_graph(solver, fn):
+    """``fn``'s launches as one recorded graph, as the step runs them when graphs are on."""
+    return solver.record(fn)[0].run if solver.use_graphs else fn
 
 
 def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None,
@@ -126,7 +121,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
     step_s = statistics.median(chunk_s)        # the headline: the median chunk's seconds per step
     cpu = time.process_time() - c0       # CPU seconds of all threads: what other jobs cannot inflate
     n_rep = max(10, min(200, steps // 5))
-    timed = lambda fn, n: _timed(_as_step_runs_it(solver, fn), n)
+    timed = lambda fn, n: _timed(_as_graph(solver, fn), n)     # what the step runs as graphs
     per_sort = timed(solver.sort, n_rep)
     parts = {
         "neighbour grid": per_sort * sorts / steps,       # a sort's cost, times sorts per step
@@ -134,8 +129,9 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         "rates": timed(solver.compute_rates, n_rep),
         "integrator": timed(solver.integrate, n_rep),
         "skin check": timed(solver.check_displacement, n_rep),
-        "sensors": timed(lambda: solver.sample_sensors(0), n_rep) / interval,
-        "shepard": (timed(solver.shepard, max(n_rep // 5, 5)) / max(scene.numerics.shepard_interval, 1)
+        # the step launches these two directly (they run every few steps)
+        "sensors": _timed(lambda: solver.sample_sensors(0), n_rep) / interval,
+        "shepard": (_timed(solver.shepard, max(n_rep // 5, 5)) / max(scene.numerics.shepard_interval, 1)
                     if scene.numerics.shepard_interval else 0.0),
     }
     total = sum(parts.values())
