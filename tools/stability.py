@@ -103,11 +103,16 @@ def _ensure(name, config_path, overrides, runs, reuse, log):
 
 
 # ------------------------------------------------------------------------------ the items
-def study_items(runs: Path, quick: bool, reuse: Reuse, workers: int, log) -> list[Outcome]:
+STUDY_DX = (0.01, 0.005)
+
+
+def study_items(runs: Path, quick: bool, reuse: Reuse, workers: int, log, dxs=STUDY_DX,
+                schemes=tuple(SCHEMES)) -> list[Outcome]:
     from taichi_sph import sweep as sweep_mod
     out = []
-    for dx in ((0.03,) if quick else (0.01, 0.005)):
-        for scheme, opts in SCHEMES.items():
+    for dx in ((0.03,) if quick else dxs):
+        for scheme in schemes:
+            opts = SCHEMES[scheme]
             extra = [f"numerics.dx={dx}"] + opts + (["T_end=1.5"] if quick else [])
             study = sweep_mod.load_study(STUDY, extra)
             if quick:
@@ -255,12 +260,16 @@ def main(argv=None) -> int:
     p.add_argument("--only", nargs="*", default=["study", "l06", "cfl", "cling", "speed"])
     p.add_argument("--reuse", default="same-code", choices=["same-code", "any", "never"])
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--dx", type=float, nargs="*", default=list(STUDY_DX),
+                   help="the study item's resolutions in m (default: %(default)s)")
+    p.add_argument("--schemes", nargs="*", default=list(SCHEMES), choices=list(SCHEMES),
+                   help="which schemes the study item runs (default: both)")
     a = p.parse_args(argv)
     reuse = Reuse.parse(a.reuse)
     log = lambda s: print(s, flush=True)
     a.runs.mkdir(parents=True, exist_ok=True)
     outcomes: list[Outcome] = []
-    items = {"study": lambda: study_items(a.runs, a.quick, reuse, a.workers, log),
+    items = {"study": lambda: study_items(a.runs, a.quick, reuse, a.workers, log, tuple(a.dx), tuple(a.schemes)),
              "l06": lambda: l06_items(a.runs, a.quick, reuse, log),
              "cfl": lambda: cfl_items(a.runs, a.quick, reuse, log),
              "cling": lambda: cling_items(a.runs, a.quick, reuse, log),
