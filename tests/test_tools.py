@@ -59,3 +59,22 @@ def test_stability_tool_quick_writes_its_report(tmp_path):
     assert "## The largest stable CFL number" in report and "every violent case finishes up to CFL" in report
     rows = (tmp_path / "out" / "stability.csv").read_text().splitlines()
     assert rows[0].startswith("item,case,scheme,status") and len(rows) == 1 + 2 + 2 * 2
+
+
+def test_bench_table_rows_and_repeat_ranges(tmp_path):
+    """tools/bench_table.py: one row per label, the range over a label's repeats, CPU use from CPU over wall."""
+    def result(step_ms, cpu_ms, name):
+        r = {"n_fluid": 20000, "n_wall": 4029, "mean_neighbours": 25.0, "step_ms": step_ms,
+             "mean_step_ms": step_ms, "cpu_ms_per_step": cpu_ms,
+             "fluid_particle_steps_per_s": 20000 / (step_ms * 1e-3),
+             "pair_interactions_per_s": 25 * 20000 / (step_ms * 1e-3)}
+        (tmp_path / name).write_text(json.dumps(r))
+        return f"{tmp_path / name}"
+    a1, a2, b = result(4.0, 8.0, "a1.json"), result(5.0, 9.0, "a2.json"), result(2.0, 3.8, "b.json")
+    res = subprocess.run([sys.executable, str(REPO / "tools" / "bench_table.py"), f"old={a1}", f"old={a2}",
+                          f"new={b}", "--out", str(tmp_path / "t.md")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    rows = (tmp_path / "t.md").read_text().splitlines()
+    assert len(rows) == 4
+    assert rows[2].startswith("| old (2 repeats) | 20000 + 4029 | 25.0 | 4.00-5.00 | 8.00-9.00 | 180-200 % | 4.00-5.00 M")
+    assert rows[3].startswith("| new | 20000 + 4029 | 25.0 | 2.00 | 3.80 | 190 % | 10.00 M | 250 M |")
