@@ -125,13 +125,13 @@ def study_items(runs: Path, quick: bool, reuse: Reuse, workers: int, log, dxs=ST
     return out
 
 
-def l06_items(runs, quick, reuse, log) -> list[Outcome]:
+def l06_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
     extra = QUICK if quick else []                           # as shipped: dx = 3 mm, T = 8
     return [_outcome("lobovsky_06 as shipped" if not quick else "lobovsky_06 (quick)", "lobovsky_06", s,
-                     _ensure(f"l06_{s}", L06, extra + o, runs, reuse, log).attrs) for s, o in SCHEMES.items()]
+                     _ensure(f"l06_{s}", L06, extra + SCHEMES[s], runs, reuse, log).attrs) for s in schemes]
 
 
-def cfl_items(runs, quick, reuse, log) -> list[Outcome]:
+def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
     config.CFL_MAX = max(CFL_SCAN)          # lifted for the scan only (this process)
     from taichi_sph import sweep as sweep_mod
     cases = VIOLENT[:1] if quick else VIOLENT
@@ -145,8 +145,8 @@ def cfl_items(runs, quick, reuse, log) -> list[Outcome]:
             scene_path.write_text(study.cases[0].scene.to_toml())
             base, over = scene_path, []
         for cfl in scan:
-            for scheme, opts in SCHEMES.items():
-                o = list(over) + (QUICK if quick else []) + [f"numerics.cfl={cfl}"] + opts
+            for scheme in schemes:
+                o = list(over) + (QUICK if quick else []) + [f"numerics.cfl={cfl}"] + SCHEMES[scheme]
                 rec = _ensure(f"cfl_{_slug(name)}_{cfl:g}_{scheme}", base, o, runs, reuse, log)
                 oc = _outcome("CFL scan", name, scheme, rec.attrs)
                 oc.extra["cfl"] = cfl
@@ -263,15 +263,15 @@ def main(argv=None) -> int:
     p.add_argument("--dx", type=float, nargs="*", default=list(STUDY_DX),
                    help="the study item's resolutions in m (default: %(default)s)")
     p.add_argument("--schemes", nargs="*", default=list(SCHEMES), choices=list(SCHEMES),
-                   help="which schemes the study item runs (default: both)")
+                   help="which schemes the study, l06 and cfl items run (default: both)")
     a = p.parse_args(argv)
     reuse = Reuse.parse(a.reuse)
     log = lambda s: print(s, flush=True)
     a.runs.mkdir(parents=True, exist_ok=True)
     outcomes: list[Outcome] = []
     items = {"study": lambda: study_items(a.runs, a.quick, reuse, a.workers, log, tuple(a.dx), tuple(a.schemes)),
-             "l06": lambda: l06_items(a.runs, a.quick, reuse, log),
-             "cfl": lambda: cfl_items(a.runs, a.quick, reuse, log),
+             "l06": lambda: l06_items(a.runs, a.quick, reuse, log, tuple(a.schemes)),
+             "cfl": lambda: cfl_items(a.runs, a.quick, reuse, log, tuple(a.schemes)),
              "cling": lambda: cling_items(a.runs, a.quick, reuse, log),
              "speed": lambda: speed_items(a.runs, a.quick, reuse, log)}
     for name in a.only:
