@@ -63,6 +63,21 @@ VIOLENT = [
     ("wall very far X = 15", L03, ["tank.length=5.1", "numerics.dx=0.03", "time.t_end=2.4",
                                    "output.frame_interval=0.05"]),
 ]
+# "paper" outcomes measured before this tool's runs, cited where an item ran the fix alone
+# (``--schemes fix``): the runs of eq. (7) as written are the dearest, since they fail late
+BEFORE_ELSEWHERE = {
+    "study at dx = 5 mm": "eq. (7) as written was not rerun at 5 mm for this report. Measured in "
+                          "the previous session (code b0b3aa4 with `numerics.wall_support_min = 0`, "
+                          "run files lost with that machine): 5 of the 9 cases finished, 4 stopped as "
+                          "unstable.",
+    "lobovsky_06 as shipped": "eq. (7) as written was not rerun for this report. Measured on main "
+                              "4be3974 (issue 11): the run stops at T = 5.82, and at T = 5.99 (step "
+                              "67 800) in a rerun, on a lone particle 2.4 mm from the left wall at "
+                              "y = 0.94 m with rho/rho0 = 0.658.",
+    "CFL scan": "eq. (7) as written was not rerun in the scan. Measured on main 4be3974 (issue 11): "
+                "CFL 0.35 and 0.4 blow up after the impact, the wall density falling to 0.62 rho0, "
+                "which is why the scene check refused CFL numbers above 0.3.",
+}
 QUICK = ["numerics.dx=0.03", "time.t_end=0.3", "output.frame_interval=0.05"]
 
 
@@ -215,6 +230,8 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
             cell = lambda o: "-" if o is None else f"{o.status}, {_fmt_T(o)}"
             sec = lambda o: "-" if o is None else f"{o.wall_s:.0f}"
             lines.append(f"| {c} | {cell(p)} | {cell(f)} | {sec(p)} | {sec(f)} |")
+        if item in BEFORE_ELSEWHERE and not any(o.scheme == "paper" for o in rows):
+            lines += ["", "Before: " + BEFORE_ELSEWHERE[item]]
         fails = [o for o in rows if o.status != "finished"]
         if fails:
             lines += ["", "Failures:", ""] + [f"- {o.case} ({o.scheme}): {o.message}" for o in fails]
@@ -246,6 +263,8 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
                           default=None)
             lines.append("")
             lines.append(f"- {s}: every violent case finishes up to CFL {largest if largest is not None else '-'}")
+        if not any(o.scheme == "paper" for o in cfl):
+            lines += ["", "Before: " + BEFORE_ELSEWHERE["CFL scan"]]
         lines.append("")
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
