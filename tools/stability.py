@@ -44,6 +44,10 @@ from taichi_sph.config import load_scene  # noqa: E402
 from taichi_sph.runs import Reuse, RunRequest, ensure_run  # noqa: E402
 
 SCHEMES = {"paper": ["numerics.wall_support_min=0"], "fix": []}
+# options on top of the fix that the advice after a blow-up names, for the CFL scan
+# (``--schemes fix floor clamp``): are they what lets a faster run finish?
+OPTIONS = {"floor": ["numerics.wall_density_floor=0.99"], "clamp": ["numerics.clamp_wall_pressure=true"]}
+ALL_SCHEMES = {**SCHEMES, **OPTIONS}
 STUDY = REPO / "configs" / "study" / "jancik2021.toml"
 L03 = REPO / "configs" / "lobovsky_03.toml"
 L06 = REPO / "configs" / "lobovsky_06.toml"
@@ -123,6 +127,7 @@ STUDY_DX = (0.01, 0.005)
 
 def study_items(runs: Path, quick: bool, reuse: Reuse, workers: int, log, dxs=STUDY_DX,
                 schemes=tuple(SCHEMES)) -> list[Outcome]:
+    schemes = [s for s in schemes if s in SCHEMES]
     from taichi_sph import sweep as sweep_mod
     out = []
     for dx in ((0.03,) if quick else dxs):
@@ -141,16 +146,17 @@ def study_items(runs: Path, quick: bool, reuse: Reuse, workers: int, log, dxs=ST
 
 
 def l06_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
+    schemes = [s for s in schemes if s in SCHEMES]
     extra = QUICK if quick else []                           # as shipped: dx = 3 mm, T = 8
     return [_outcome("lobovsky_06 as shipped" if not quick else "lobovsky_06 (quick)", "lobovsky_06", s,
                      _ensure(f"l06_{s}", L06, extra + SCHEMES[s], runs, reuse, log).attrs) for s in schemes]
 
 
-def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
-    config.CFL_MAX = max(CFL_SCAN)          # lifted for the scan only (this process)
+def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES), cfls=CFL_SCAN) -> list[Outcome]:
+    config.CFL_MAX = max(max(CFL_SCAN), max(cfls))     # lifted for the scan only (this process)
     from taichi_sph import sweep as sweep_mod
     cases = VIOLENT[:1] if quick else VIOLENT
-    scan = CFL_SCAN[:2] if quick else CFL_SCAN
+    scan = CFL_SCAN[:2] if quick else tuple(cfls)
     out = []
     for name, base, over in cases:
         if base is None:                    # a study case: its resolved scene, at dx = 10 mm
@@ -161,7 +167,7 @@ def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
             base, over = scene_path, []
         for cfl in scan:
             for scheme in schemes:
-                o = list(over) + (QUICK if quick else []) + [f"numerics.cfl={cfl}"] + SCHEMES[scheme]
+                o = list(over) + (QUICK if quick else []) + [f"numerics.cfl={cfl}"] + ALL_SCHEMES[scheme]
                 rec = _ensure(f"cfl_{_slug(name)}_{cfl:g}_{scheme}", base, o, runs, reuse, log)
                 oc = _outcome("CFL scan", name, scheme, rec.attrs)
                 oc.extra["cfl"] = cfl
@@ -245,24 +251,29 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
         lines.append("")
     cfl = by.get("CFL scan", [])
     if cfl:
-        lines += ["## The largest stable CFL number", "", "| case | " + " | ".join(
-            f"CFL {c:g} paper / fix" for c in sorted({o.extra['cfl'] for o in cfl})) + " |",
+        present = [s for s in ALL_SCHEMES if any(o.scheme == s for o in cfl)]
+        lines += ["## The largest stable CFL number", "",
+                  "Options on top of the fix: " + "; ".join(f"\"{k}\" = `{' '.join(v)}`" for k, v in OPTIONS.items()
+                                                             if k in present) if set(present) & set(OPTIONS) else "",
+                  "", "| case | " + " | ".join(
+            f"CFL {c:g} {' / '.join(present)}" for c in sorted({o.extra['cfl'] for o in cfl})) + " |",
                   "|---|" + "---|" * len({o.extra["cfl"] for o in cfl})]
         for c in dict.fromkeys(o.case for o in cfl):
             cells = []
             for v in sorted({o.extra["cfl"] for o in cfl}):
                 pair = [next((o for o in cfl if o.case == c and o.extra["cfl"] == v and o.scheme == s), None)
-                        for s in ("paper", "fix")]
+                        for s in present]
                 cells.append(" / ".join("-" if o is None else ("ok" if o.status == "finished" else
                                                                f"stops T = {o.T_reached:.2f}") for o in pair))
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        for s in ("paper", "fix"):
-            ok = [v for v in sorted({o.extra["cfl"] for o in cfl})
-                  if all(o.status == "finished" for o in cfl if o.extra["cfl"] == v and o.scheme == s)]
-            largest = max([v for v in ok if all(u in ok for u in sorted({o.extra['cfl'] for o in cfl}) if u <= v)],
-                          default=None)
+        for s in present:
+            scanned = sorted({o.extra["cfl"] for o in cfl if o.scheme == s})
+            ok = [v for v in scanned if all(o.status == "finished" for o in cfl if o.extra["cfl"] == v and o.scheme == s)]
+            largest = max([v for v in ok if all(u in ok for u in scanned if u <= v)], default=None)
             lines.append("")
-            lines.append(f"- {s}: every violent case finishes up to CFL {largest if largest is not None else '-'}")
+            lines.append(f"- {s} (scanned at CFL {', '.join(f'{v:g}' for v in scanned)}): "
+                         + (f"every violent case finishes up to CFL {largest:g}" if largest is not None
+                            else "some violent case stops at every CFL scanned"))
         if not any(o.scheme == "paper" for o in cfl):
             lines += ["", "Before: " + BEFORE_ELSEWHERE["CFL scan"]]
         lines.append("")
@@ -281,7 +292,8 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--dx", type=float, nargs="*", default=list(STUDY_DX),
                    help="the study item's resolutions in m (default: %(default)s)")
-    p.add_argument("--schemes", nargs="*", default=list(SCHEMES), choices=list(SCHEMES),
+    p.add_argument("--cfl", type=float, nargs="*", default=list(CFL_SCAN), help="the CFL item's values")
+    p.add_argument("--schemes", nargs="*", default=list(SCHEMES), choices=list(ALL_SCHEMES),
                    help="which schemes the study, l06 and cfl items run (default: both)")
     a = p.parse_args(argv)
     reuse = Reuse.parse(a.reuse)
@@ -290,7 +302,7 @@ def main(argv=None) -> int:
     outcomes: list[Outcome] = []
     items = {"study": lambda: study_items(a.runs, a.quick, reuse, a.workers, log, tuple(a.dx), tuple(a.schemes)),
              "l06": lambda: l06_items(a.runs, a.quick, reuse, log, tuple(a.schemes)),
-             "cfl": lambda: cfl_items(a.runs, a.quick, reuse, log, tuple(a.schemes)),
+             "cfl": lambda: cfl_items(a.runs, a.quick, reuse, log, tuple(a.schemes), tuple(a.cfl)),
              "cling": lambda: cling_items(a.runs, a.quick, reuse, log),
              "speed": lambda: speed_items(a.runs, a.quick, reuse, log)}
     for name in a.only:
