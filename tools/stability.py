@@ -117,8 +117,31 @@ def _slug(text: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in text).strip("_")
 
 
+#: --report-only: reuse what exists, compute nothing, leave out what is missing
+REPORT_ONLY = False
+
+
+class Missing(Exception):
+    """A run (or a timing) that --report-only does not compute."""
+
+
 def _ensure(name, config_path, overrides, runs, reuse, log):
-    return ensure_run(RunRequest(name, Path(config_path), tuple(overrides)), runs, reuse=reuse, log=log)
+    try:
+        return ensure_run(RunRequest(name, Path(config_path), tuple(overrides)), runs, reuse=reuse, log=log,
+                          compute=not REPORT_ONLY)
+    except FileNotFoundError as exc:
+        raise Missing(str(exc)) from None
+
+
+def _each(make, log):
+    """The outcomes ``make()`` yields, one by one; with --report-only a missing one is left out."""
+    out = []
+    for thunk in make:
+        try:
+            out.append(thunk())
+        except Missing as exc:
+            log(f"[stability] left out (--report-only): {exc}")
+    return out
 
 
 # ------------------------------------------------------------------------------ the items
@@ -138,18 +161,23 @@ def study_items(runs: Path, quick: bool, reuse: Reuse, workers: int, log, dxs=ST
             if quick:
                 study = study.select(["A0.50_X1.68"])
             where = runs / f"study_dx{dx * 1000:g}mm_{scheme}"
-            sweep_mod.sweep(study, where, workers=workers, threads=max(1, 2 // workers), reuse=reuse)
+            if not REPORT_ONLY:
+                sweep_mod.sweep(study, where, workers=workers, threads=max(1, 2 // workers), reuse=reuse)
             for case in study.cases:
-                out.append(_outcome(f"study at dx = {dx * 1000:g} mm", case.name, scheme,
-                                    _attrs(where / case.name / "run.h5")))
+                if (where / case.name / "run.h5").is_file():
+                    out.append(_outcome(f"study at dx = {dx * 1000:g} mm", case.name, scheme,
+                                        _attrs(where / case.name / "run.h5")))
+                else:
+                    log(f"[stability] left out: {where / case.name} has no run")
     return out
 
 
 def l06_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
     schemes = [s for s in schemes if s in SCHEMES]
     extra = QUICK if quick else []                           # as shipped: dx = 3 mm, T = 8
-    return [_outcome("lobovsky_06 as shipped" if not quick else "lobovsky_06 (quick)", "lobovsky_06", s,
-                     _ensure(f"l06_{s}", L06, extra + SCHEMES[s], runs, reuse, log).attrs) for s in schemes]
+    return _each([lambda s=s: _outcome("lobovsky_06 as shipped" if not quick else "lobovsky_06 (quick)", "lobovsky_06",
+                                       s, _ensure(f"l06_{s}", L06, extra + SCHEMES[s], runs, reuse, log).attrs)
+                  for s in schemes], log)
 
 
 def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES), cfls=CFL_SCAN) -> list[Outcome]:
@@ -168,7 +196,11 @@ def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES), cfls=CFL_SCAN) ->
         for cfl in scan:
             for scheme in schemes:
                 o = list(over) + (QUICK if quick else []) + [f"numerics.cfl={cfl}"] + ALL_SCHEMES[scheme]
-                rec = _ensure(f"cfl_{_slug(name)}_{cfl:g}_{scheme}", base, o, runs, reuse, log)
+                try:
+                    rec = _ensure(f"cfl_{_slug(name)}_{cfl:g}_{scheme}", base, o, runs, reuse, log)
+                except Missing as exc:
+                    log(f"[stability] left out (--report-only): {exc}")
+                    continue
                 oc = _outcome("CFL scan", name, scheme, rec.attrs)
                 oc.extra["cfl"] = cfl
                 out.append(oc)
@@ -178,19 +210,28 @@ def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES), cfls=CFL_SCAN) ->
 def cling_items(runs, quick, reuse, log) -> list[Outcome]:
     from taichi_sph.analysis.clinging import clinging_counts
     from taichi_sph.io.runfile import RunFile
-    out = []
-    for scheme, opts in SCHEMES.items():
+    def one(scheme, opts):
         rec = _ensure(f"l03_{scheme}", L03, (QUICK if quick else []) + opts, runs, reuse, log)
         oc = _outcome("clinging", "lobovsky_03", scheme, rec.attrs)
         with RunFile(rec.path) as rf:
             oc.extra["counts"] = {f"{lo:g}-{hi:g}": v for (lo, hi), v in clinging_counts(rf, CLING_WINDOWS).items()}
-        out.append(oc)
-    return out
+        return oc
+    return _each([lambda s=s, o=o: one(s, o) for s, o in SCHEMES.items()], log)
 
 
 def speed_items(runs, quick, reuse, log) -> list[Outcome]:
+    """The benchmark of each scheme, kept as ``runs/speed_<scheme>.json`` (--report-only reads it)."""
     out = []
     for scheme, opts in SCHEMES.items():
+        kept = runs / f"speed_{scheme}{'_quick' if quick else ''}.json"
+        if REPORT_ONLY:
+            if not kept.is_file():
+                log(f"[stability] left out (--report-only): {kept} does not exist")
+                continue
+            saved = json.loads(kept.read_text())
+            oc = Outcome(**{k: v for k, v in saved.items()})
+            out.append(oc)
+            continue
         rec = _ensure(f"l03_{scheme}", L03, (QUICK if quick else []) + opts, runs, reuse, log)
         cmd = [sys.executable, str(REPO / "tools" / "benchmark.py"), "--json", "/dev/stdout",
                "--steps", "50" if quick else "500", "--from-run", str(rec.path), "--at",
@@ -199,6 +240,7 @@ def speed_items(runs, quick, reuse, log) -> list[Outcome]:
         r = json.loads(res.stdout[res.stdout.index("{"):res.stdout.rindex("}") + 1])
         oc = _outcome("speed", "lobovsky_03", scheme, rec.attrs)
         oc.extra.update(step_ms=r["step_ms"], cpu_ms=r["cpu_ms_per_step"], walls_ms=r["kernel_ms"]["wall extrapolation"])
+        kept.write_text(json.dumps(oc.__dict__, indent=1))
         out.append(oc)
     return out
 
@@ -292,11 +334,15 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--dx", type=float, nargs="*", default=list(STUDY_DX),
                    help="the study item's resolutions in m (default: %(default)s)")
+    p.add_argument("--report-only", action="store_true",
+                   help="compute nothing: the report from the runs (and timings) that exist, the rest left out")
     p.add_argument("--cfl", type=float, nargs="*", default=list(CFL_SCAN), help="the CFL item's values")
     p.add_argument("--schemes", nargs="*", default=list(SCHEMES), choices=list(ALL_SCHEMES),
                    help="which schemes the study, l06 and cfl items run (default: both)")
     a = p.parse_args(argv)
     reuse = Reuse.parse(a.reuse)
+    global REPORT_ONLY
+    REPORT_ONLY = a.report_only
     log = lambda s: print(s, flush=True)
     a.runs.mkdir(parents=True, exist_ok=True)
     outcomes: list[Outcome] = []
