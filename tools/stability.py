@@ -207,7 +207,7 @@ def cfl_items(runs, quick, reuse, log, schemes=tuple(SCHEMES), cfls=CFL_SCAN) ->
     return out
 
 
-def cling_items(runs, quick, reuse, log) -> list[Outcome]:
+def cling_items(runs, quick, reuse, log, schemes=tuple(SCHEMES)) -> list[Outcome]:
     from taichi_sph.analysis.clinging import clinging_counts
     from taichi_sph.io.runfile import RunFile
     def one(scheme, opts):
@@ -216,11 +216,12 @@ def cling_items(runs, quick, reuse, log) -> list[Outcome]:
         with RunFile(rec.path) as rf:
             oc.extra["counts"] = {f"{lo:g}-{hi:g}": v for (lo, hi), v in clinging_counts(rf, CLING_WINDOWS).items()}
         return oc
-    return _each([lambda s=s, o=o: one(s, o) for s, o in SCHEMES.items()], log)
+    return _each([lambda s=s: one(s, SCHEMES[s]) for s in schemes if s in SCHEMES], log)
 
 
-def speed_items(runs, quick, reuse, log) -> list[Outcome]:
-    """The benchmark of each scheme, kept as ``runs/speed_<scheme>.json`` (--report-only reads it)."""
+def speed_items(runs, quick, reuse, log, base: str = "fix") -> list[Outcome]:
+    """The benchmark of each scheme, kept as ``runs/speed_<scheme>.json`` (--report-only reads it),
+    from the frame at SPEED_AT of the run of scheme ``base`` (the flows are alike until the impact)."""
     out = []
     for scheme, opts in SCHEMES.items():
         kept = runs / f"speed_{scheme}{'_quick' if quick else ''}.json"
@@ -232,7 +233,7 @@ def speed_items(runs, quick, reuse, log) -> list[Outcome]:
             oc = Outcome(**{k: v for k, v in saved.items()})
             out.append(oc)
             continue
-        rec = _ensure(f"l03_{scheme}", L03, (QUICK if quick else []) + opts, runs, reuse, log)
+        rec = _ensure(f"l03_{base}", L03, (QUICK if quick else []) + SCHEMES[base], runs, reuse, log)
         cmd = [sys.executable, str(REPO / "tools" / "benchmark.py"), "--json", "/dev/stdout",
                "--steps", "50" if quick else "500", "--from-run", str(rec.path), "--at",
                str(0.1 if quick else SPEED_AT)] + sum((["--set", o] for o in (QUICK if quick else []) + opts), [])
@@ -349,7 +350,7 @@ def main(argv=None) -> int:
     items = {"study": lambda: study_items(a.runs, a.quick, reuse, a.workers, log, tuple(a.dx), tuple(a.schemes)),
              "l06": lambda: l06_items(a.runs, a.quick, reuse, log, tuple(a.schemes)),
              "cfl": lambda: cfl_items(a.runs, a.quick, reuse, log, tuple(a.schemes), tuple(a.cfl)),
-             "cling": lambda: cling_items(a.runs, a.quick, reuse, log),
+             "cling": lambda: cling_items(a.runs, a.quick, reuse, log, tuple(a.schemes)),
              "speed": lambda: speed_items(a.runs, a.quick, reuse, log)}
     for name in a.only:
         outcomes += items[name]()
