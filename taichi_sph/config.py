@@ -25,7 +25,11 @@ DENSITY_DIFFUSION_MODES = ("none", "molteni", "fourtakas")
 MIN_PARTICLES_ACROSS = 4      # fewer particles across the column than this cannot resolve it
 PERIODIC_MIN_CELLS = 8        # dx: a periodic z narrower than the neighbour stencil (7 cells of 1.1 dx) would
                               # meet itself
-CFL_MAX = 0.3                 # the largest CFL number of eq. (13) found stable (tests/test_stability.py)
+CFL_MAX = 0.3                 # the largest CFL number of eq. (13) with which every violent case of the scan
+                              # finishes (renders/stability/REPORT.md; tests/test_stability.py)
+CFL_MAX_WALL_OPTION = 0.35    # the same with a wall density floor or the wall pressure clamp (same report;
+                              # at 0.4 one violent case stops with each)
+WALL_FLOOR_FOR_CFL = 0.99     # the wall density floor of that scan
 KERNEL_RADIUS = 3.0           # truncation radius R of the Gaussian kernel, eq. (1)
 MAX_PARTICLES = 50_000_000    # beyond this the memory of one process is the problem, not the physics
 MAX_GAMMA = 100.0             # the Tait exponent: 7 for water; (rho/rho0)^gamma overflows beyond this
@@ -575,6 +579,14 @@ def _flush_samples(o: dict) -> int:
     return n
 
 
+def cfl_limit(n: Numerics) -> float:
+    """The largest CFL number of eq. (13) the scene check accepts for these numerics: ``CFL_MAX``,
+    or ``CFL_MAX_WALL_OPTION`` with a wall density floor of at least ``WALL_FLOOR_FOR_CFL`` or the
+    wall pressure clamp (each measured on the violent cases: renders/stability/REPORT.md)."""
+    option = n.clamp_wall_pressure or n.wall_density_floor >= WALL_FLOOR_FOR_CFL
+    return max(CFL_MAX, CFL_MAX_WALL_OPTION) if option else CFL_MAX
+
+
 def _check_numbers(s: Scene) -> None:
     """The derived numbers (c0, dt, steps, the hydrostatic compression) are finite and make
     sense, so that ``Scene.derived`` and the solver never overflow or divide by zero."""
@@ -679,9 +691,12 @@ def _check_consistency(s: Scene) -> None:
         if size / n.dx < MIN_PARTICLES_ACROSS - 1e-9:
             raise ConfigError(f"'numerics.dx' = {n.dx} m gives {size / n.dx:.1f} particles across "
                               f"'{key}' = {size} m; at least {MIN_PARTICLES_ACROSS} are needed")
-    if n.cfl > CFL_MAX:
-        raise ConfigError(f"'numerics.cfl' = {n.cfl} is above {CFL_MAX}, the largest value of eq. (13) "
-                          "with which the scheme was found stable")
+    if n.cfl > cfl_limit(n):
+        more = "" if cfl_limit(n) >= CFL_MAX_WALL_OPTION else (
+            f"; up to {CFL_MAX_WALL_OPTION} with 'numerics.wall_density_floor' = {WALL_FLOOR_FOR_CFL} or "
+            "'numerics.clamp_wall_pressure' = true (not in the paper: both rectify the impact's ringing)")
+        raise ConfigError(f"'numerics.cfl' = {n.cfl} is above {cfl_limit(n)}, the largest value of eq. (13) "
+                          f"with which every violent case finished (renders/stability/REPORT.md){more}")
     if n.max_density_ratio <= 1.0:
         raise ConfigError(f"'numerics.max_density_ratio' must be > 1, got {n.max_density_ratio}")
     cells = (t.length / n.dx + 2 * n.wall_layers) * (t.height / n.dx + n.wall_layers)
@@ -693,9 +708,9 @@ def _check_consistency(s: Scene) -> None:
     _check_numbers(s)
     d = s.derived()
     if s.time.dt > 0:
-        limit = CFL_MAX * d.h / d.c0
+        limit = cfl_limit(n) * d.h / d.c0
         if s.time.dt > limit:
-            raise ConfigError(f"'time.dt' = {s.time.dt} s breaks eq. (13): dt <= {CFL_MAX} h / c0 = {limit:.3g} s")
+            raise ConfigError(f"'time.dt' = {s.time.dt} s breaks eq. (13): dt <= {cfl_limit(n)} h / c0 = {limit:.3g} s")
     if d.n_steps > 2_000_000_000:
         raise ConfigError(f"'time.t_end' = {s.time.t_end} s needs {d.n_steps:.3g} steps; too many")
     names = [p.name for p in s.sensors.points] + [a.name for a in s.sensors.arrays]

@@ -57,7 +57,8 @@ import numpy as np
 
 from . import code_version, solver_digest
 from .core import backend
-from .config import ConfigError, Scene, load_scene, loads_scene
+from .config import (CFL_MAX, CFL_MAX_WALL_OPTION, WALL_FLOOR_FOR_CFL, ConfigError, Scene, load_scene,
+                     loads_scene)
 from .io.recorder import CHECKPOINT_NAME, CheckpointError, planned_frames, planned_samples
 
 EXIT_OK, EXIT_INPUT, EXIT_UNSTABLE, EXIT_OUTPUT, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
@@ -602,6 +603,10 @@ def _check(solver, scene: Scene) -> None:
 
 #: The wall support of eq. (7) that keeps a lone particle at a wall bounded (README, "Choices").
 RECOMMENDED_WALL_SUPPORT = 0.5
+#: A fluid particle this close (in dx) to a wall face is seen by eq. (7): the first dummy layer
+#: lies 0.5 dx behind the face and sums the fluid within R h = 3 dx. (The study case A1.00_X0.84
+#: with eq. (7) as written stopped on a lone particle 1.6 dx from the wall.)
+WALL_REACH_DX = 2.5
 
 
 def lone_at_wall(i: int, now: dict, scene: Scene) -> bool:
@@ -610,7 +615,7 @@ def lone_at_wall(i: int, now: dict, scene: Scene) -> bool:
     from .analysis.clinging import clinging
     attrs = {"dx": scene.numerics.dx, "walls": ",".join(scene.tank.walls), "wall_x": scene.tank.length}
     try:
-        return i in set(clinging(now["position"], attrs).tolist())
+        return i in set(clinging(now["position"], attrs, near_dx=WALL_REACH_DX).tolist())
     except Exception:  # noqa: BLE001 - a broken state: no such diagnosis
         return False
 
@@ -644,8 +649,11 @@ def likely_causes(kind: str, scene: Scene, at_wall: bool = False) -> str:
                     f"'numerics.wall_support_min' (now {n.wall_support_min:g}; {RECOMMENDED_WALL_SUPPORT:g} kept "
                     "every case of the paper stable, renders/stability/REPORT.md)")
         else:
-            wall = (f"a lone fluid particle at a wall: lower 'numerics.cfl' (now {n.cfl:g}) or set "
-                    f"'numerics.wall_density_floor' (now {n.wall_density_floor:g}) to 0.99")
+            wall = (f"a lone fluid particle at a wall: lower 'numerics.cfl' (now {n.cfl:g}; every violent case "
+                    f"finished at {CFL_MAX:g}) or set 'numerics.wall_density_floor' (now "
+                    f"{n.wall_density_floor:g}) to {WALL_FLOOR_FOR_CFL:g} or 'numerics.clamp_wall_pressure' = "
+                    f"true (with either, every violent case finished at {CFL_MAX_WALL_OPTION:g}; "
+                    "renders/stability/REPORT.md)")
         found = [wall] + [x for x in found if x != sound + "; the density varies like the Mach number squared"]
     return "; ".join(found)
 

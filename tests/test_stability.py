@@ -4,7 +4,7 @@ front with a clear message; never a silent explosion."""
 import numpy as np
 import pytest
 
-from taichi_sph.config import CFL_MAX, ConfigError, load_scene
+from taichi_sph.config import CFL_MAX, CFL_MAX_WALL_OPTION, ConfigError, load_scene
 from taichi_sph.io.runfile import RunFile
 
 pytestmark = pytest.mark.slow
@@ -59,6 +59,9 @@ def assert_stable(scene, summary):
     ("sound speed 20x the flow speed", ["numerics.sound_speed_factor=20", "numerics.dx=0.03", "time.t_end=0.7"]),
     ("CFL 0.05", ["numerics.cfl=0.05", "numerics.dx=0.03", "time.t_end=0.7"]),
     (f"CFL {CFL_MAX} (the documented limit)", [f"numerics.cfl={CFL_MAX}", "numerics.dx=0.015", "time.t_end=0.9"]),
+    (f"CFL {CFL_MAX_WALL_OPTION} with the wall density floor (its limit)",
+     [f"numerics.cfl={CFL_MAX_WALL_OPTION}", "numerics.wall_density_floor=0.99", "numerics.dx=0.015",
+      "time.t_end=0.9"]),
     ("violent impact: a 2:1 column on a near wall",
      ["column.width=0.3", "column.height=0.6", "tank.length=0.45", "tank.height=3.0", "numerics.dx=0.015",
       "time.t_end=0.8"]),
@@ -66,6 +69,18 @@ def assert_stable(scene, summary):
 def test_extreme_case_runs_stably(ti_cpu, configs_dir, tmp_path, name, overrides):
     scene, summary = run_case(configs_dir, tmp_path, overrides)
     assert_stable(scene, summary)
+
+
+def test_cfl_limit_is_higher_only_with_a_wall_option(configs_dir):
+    base = configs_dir / "lobovsky_03.toml"
+    with pytest.raises(ConfigError, match="wall_density_floor"):       # the message names what allows more
+        load_scene(base, [f"numerics.cfl={CFL_MAX_WALL_OPTION}"])
+    for opt in ("numerics.wall_density_floor=0.99", "numerics.clamp_wall_pressure=true"):
+        assert load_scene(base, [f"numerics.cfl={CFL_MAX_WALL_OPTION}", opt]).numerics.cfl == CFL_MAX_WALL_OPTION
+        with pytest.raises(ConfigError, match="numerics.cfl"):
+            load_scene(base, [f"numerics.cfl={CFL_MAX_WALL_OPTION + 0.05}", opt])
+    with pytest.raises(ConfigError, match="numerics.cfl"):             # a weaker floor is not the option
+        load_scene(base, [f"numerics.cfl={CFL_MAX_WALL_OPTION}", "numerics.wall_density_floor=0.9"])
 
 
 def test_cfl_above_the_limit_is_refused(configs_dir):

@@ -83,6 +83,8 @@ def test_the_advice_after_a_blow_up_names_the_wall_support():
     # the diagnosis itself: a lone particle by the right wall, and one inside a block of fluid
     dx, L = scene.numerics.dx, scene.tank.length
     block = np.stack(np.meshgrid(np.arange(5), np.arange(5)), -1).reshape(-1, 2) * dx + 0.05
-    now = {"position": np.vstack([[[L - 0.3 * dx, 0.4]], block])}
+    now = {"position": np.vstack([[[L - 0.3 * dx, 0.4]], block, [[L - 1.6 * dx, 0.6]], [[L - 3 * dx, 0.8]]])}
     assert simulate.lone_at_wall(0, now, scene)
     assert not simulate.lone_at_wall(12, now, scene)
+    assert simulate.lone_at_wall(26, now, scene)          # 1.6 dx off: within reach of the first dummy layer
+    assert not simulate.lone_at_wall(27, now, scene)      # 3 dx off: no dummy particle sees it

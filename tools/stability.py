@@ -78,6 +78,10 @@ BEFORE_ELSEWHERE = {
                               "4be3974 (issue 11): the run stops at T = 5.82, and at T = 5.99 (step "
                               "67 800) in a rerun, on a lone particle 2.4 mm from the left wall at "
                               "y = 0.94 m with rho/rho0 = 0.658.",
+    "clinging": "eq. (7) as written was not rerun for this report. Measured in the previous session "
+                "on the same code (the A/B of the README's choices, at b0b3aa4): over T = 6-8, 5.8 a frame "
+                "(max 12) with eq. (7) as written against 2.8 (max 6) with the fix; on main 4be3974 "
+                "(eq. (7) as written): 3.4 a frame (max 6) over T = 2-4 and 3.6 (max 9) over T = 6-8.",
     "CFL scan": "eq. (7) as written was not rerun in the scan. Measured on main 4be3974 (issue 11): "
                 "CFL 0.35 and 0.4 blow up after the impact, the wall density falling to 0.62 rho0, "
                 "which is why the scene check refused CFL numbers above 0.3.",
@@ -269,6 +273,13 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
              f"`numerics.wall_support_min = {fix:g}`.", ""]
     for item, rows in by.items():
         if item == "CFL scan":
+            continue
+        if item == "speed":                 # benchmarks, not runs: no status table
+            lines += [f"## {item}", "", f"`tools/benchmark.py`, 500 steps from the frame at t = {SPEED_AT:g} s of "
+                      "the fix's lobovsky_03 run, each scheme one after the other:"]
+            lines += [f"- {o.scheme}: {o.extra['step_ms']:.2f} ms/step ({o.extra['cpu_ms']:.2f} CPU ms), "
+                      f"walls {o.extra['walls_ms']:.3f} ms" for o in rows if "step_ms" in o.extra]
+            lines.append("")
             continue
         lines += [f"## {item}", "", "| case | paper: status, T reached | fix: status, T reached | paper s | fix s |",
                   "|---|---|---|---|---|"]
