@@ -108,7 +108,8 @@ def _outcome(item: str, case: str, scheme: str, a: dict) -> Outcome:
     t = float(a.get("steps", 0)) * float(a["dt"])
     msg = str(a.get("message", ""))
     return Outcome(item, case, scheme, str(a.get("status", "")), t / scale, float(a["t_end"]) / scale,
-                   float(a.get("wall_time_s", float("nan"))), msg.split(". Likely causes")[0])
+                   float(a.get("wall_time_s", float("nan"))), msg.split(". Likely causes")[0],
+                   {"code": str(a.get("code_version", "")), "digest": str(a.get("solver_digest", ""))})
 
 
 def _attrs(path: Path) -> dict:
@@ -271,6 +272,13 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
              f"{code_version()}, on {platform.node()} ({platform.processor() or platform.machine()}). "
              f"\"paper\": eq. (7) as written (`numerics.wall_support_min = 0`); \"fix\": the default, "
              f"`numerics.wall_support_min = {fix:g}`.", ""]
+    made = sorted({(o.extra.get("digest", ""), o.extra.get("code", "")) for o in outcomes if o.extra.get("digest")})
+    if made:
+        by_digest = {}
+        for d, c in made:
+            by_digest.setdefault(d, []).append(c)
+        lines += ["The runs were made by solver " + "; ".join(f"`{d}` (code {', '.join(sorted(set(cs)))})"
+                                                         for d, cs in by_digest.items()) + ".", ""]
     for item, rows in by.items():
         if item == "CFL scan":
             continue
