@@ -277,6 +277,8 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
         by_digest = {}
         for d, c in made:
             by_digest.setdefault(d, []).append(c)
+        lines += ["The seconds columns are each run's loop wall time, with other runs (two sweep cases at a time) "
+                  "beside it: a cost, not a timing; the speed section is the timing.", ""]
         lines += ["The runs were made by solver " + "; ".join(f"`{d}` (code {', '.join(sorted(set(cs)))})"
                                                          for d, cs in by_digest.items()) + ".", ""]
     for item, rows in by.items():
