@@ -691,11 +691,12 @@ def _check_consistency(s: Scene) -> None:
         if size / n.dx < MIN_PARTICLES_ACROSS - 1e-9:
             raise ConfigError(f"'numerics.dx' = {n.dx} m gives {size / n.dx:.1f} particles across "
                               f"'{key}' = {size} m; at least {MIN_PARTICLES_ACROSS} are needed")
-    if n.cfl > cfl_limit(n):
-        more = "" if cfl_limit(n) >= CFL_MAX_WALL_OPTION else (
+    cfl_max = cfl_limit(n)
+    if n.cfl > cfl_max:
+        more = "" if cfl_max >= CFL_MAX_WALL_OPTION else (
             f"; up to {CFL_MAX_WALL_OPTION} with 'numerics.wall_density_floor' = {WALL_FLOOR_FOR_CFL} or "
             "'numerics.clamp_wall_pressure' = true (not in the paper: both rectify the impact's ringing)")
-        raise ConfigError(f"'numerics.cfl' = {n.cfl} is above {cfl_limit(n)}, the largest value of eq. (13) "
+        raise ConfigError(f"'numerics.cfl' = {n.cfl} is above {cfl_max}, the largest value of eq. (13) "
                           f"with which every violent case finished (renders/stability/REPORT.md){more}")
     if n.max_density_ratio <= 1.0:
         raise ConfigError(f"'numerics.max_density_ratio' must be > 1, got {n.max_density_ratio}")
@@ -708,9 +709,9 @@ def _check_consistency(s: Scene) -> None:
     _check_numbers(s)
     d = s.derived()
     if s.time.dt > 0:
-        limit = cfl_limit(n) * d.h / d.c0
+        limit = cfl_max * d.h / d.c0
         if s.time.dt > limit:
-            raise ConfigError(f"'time.dt' = {s.time.dt} s breaks eq. (13): dt <= {cfl_limit(n)} h / c0 = {limit:.3g} s")
+            raise ConfigError(f"'time.dt' = {s.time.dt} s breaks eq. (13): dt <= {cfl_max} h / c0 = {limit:.3g} s")
     if d.n_steps > 2_000_000_000:
         raise ConfigError(f"'time.t_end' = {s.time.t_end} s needs {d.n_steps:.3g} steps; too many")
     names = [p.name for p in s.sensors.points] + [a.name for a in s.sensors.arrays]

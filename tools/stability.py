@@ -234,9 +234,7 @@ def speed_items(runs, quick, reuse, log, base: str = "fix") -> list[Outcome]:
             if not kept.is_file():
                 log(f"[stability] left out (--report-only): {kept} does not exist")
                 continue
-            saved = json.loads(kept.read_text())
-            oc = Outcome(**{k: v for k, v in saved.items()})
-            out.append(oc)
+            out.append(Outcome(**json.loads(kept.read_text())))
             continue
         rec = _ensure(f"l03_{base}", L03, (QUICK if quick else []) + SCHEMES[base], runs, reuse, log)
         cmd = [sys.executable, str(REPO / "tools" / "benchmark.py"), "--json", "/dev/stdout",
@@ -272,13 +270,13 @@ def write_report(outcomes: list[Outcome], out: Path, fix: float) -> Path:
              f"{code_version()}, on {platform.node()} ({platform.processor() or platform.machine()}). "
              f"\"paper\": eq. (7) as written (`numerics.wall_support_min = 0`); \"fix\": the default, "
              f"`numerics.wall_support_min = {fix:g}`.", ""]
+    lines += ["The seconds columns are each run's loop wall time, with other runs (two sweep cases at a time) "
+              "beside it: a cost, not a timing; the speed section is the timing.", ""]
     made = sorted({(o.extra.get("digest", ""), o.extra.get("code", "")) for o in outcomes if o.extra.get("digest")})
     if made:
         by_digest = {}
         for d, c in made:
             by_digest.setdefault(d, []).append(c)
-        lines += ["The seconds columns are each run's loop wall time, with other runs (two sweep cases at a time) "
-                  "beside it: a cost, not a timing; the speed section is the timing.", ""]
         lines += ["The runs were made by solver " + "; ".join(f"`{d}` (code {', '.join(sorted(set(cs)))})"
                                                          for d, cs in by_digest.items()) + ".", ""]
     for item, rows in by.items():
@@ -360,7 +358,7 @@ def main(argv=None) -> int:
                    help="compute nothing: the report from the runs (and timings) that exist, the rest left out")
     p.add_argument("--cfl", type=float, nargs="*", default=list(CFL_SCAN), help="the CFL item's values")
     p.add_argument("--schemes", nargs="*", default=list(SCHEMES), choices=list(ALL_SCHEMES),
-                   help="which schemes the study, l06 and cfl items run (default: both)")
+                   help="which schemes the study, l06, cling and cfl items run (default: both; floor and clamp: cfl only)")
     a = p.parse_args(argv)
     reuse = Reuse.parse(a.reuse)
     global REPORT_ONLY
