@@ -82,7 +82,9 @@ of a Dask distributed cluster (``dask.distributed.Client(ADDRESS).get_executor()
 runs ``python -m taichi_sph.simulate`` in a subprocess on the worker, so the output directory
 must be on a file system the workers share, and every worker needs taichi_sph installed. One
 case per worker thread: start workers with ``--nthreads 1`` (or give each case ``--threads``
-and workers with as many cores). Dask's own ``LocalCluster`` is not used locally: on this
+and workers with as many cores). With more than one worker, or on Dask, the cases start costliest
+first (fluid particles times steps, :func:`case_cost`), so that no large case starts last and
+runs alone while the other workers idle; one worker runs them in the study's order. Dask's own ``LocalCluster`` is not used locally: on this
 project's 2-core machine it took 1.3 s to start and 0.4-0.5 s to close, against 0.3-0.4 s for
 the process pool (two cases of 0.02 s each, both ways), and it would make Dask a dependency of
 every sweep. Progress: a ``tqdm`` bar of cases on a terminal, and one line per event (a case
@@ -953,6 +955,28 @@ def _fraction_done(case_dir: Path) -> float | None:
         return None
 
 
+
+def fluid_particles(scene: Scene) -> int:
+    """The column's fluid particles at the scene's dx (the lattice of ``scene.build_particles``)."""
+    dx = scene.numerics.dx
+    n = round(scene.column.width / dx) * round(scene.column.height / dx)
+    return int(n * (round(scene.tank.breadth / dx) if scene.dim == 3 else 1))
+
+
+def case_cost(scene: Scene, fraction_done: float | None = None) -> float:
+    """A case's cost in fluid-particle steps still to go, for scheduling: its fluid particles
+    times the steps to t_end, less the part a resumed run has done."""
+    left = 1.0 - min(max(fraction_done or 0.0, 0.0), 1.0)
+    return float(fluid_particles(scene)) * scene.derived().n_steps * left
+
+
+def largest_first(todo: list[CaseSpec], costs: dict[str, float]) -> list[CaseSpec]:
+    """The cases in the order in which parallel workers should take them: the costliest first
+    (longest processing time first), so that no large case starts last and runs alone while
+    the other workers idle; cases of equal cost keep the study's order."""
+    return sorted(todo, key=lambda spec: -costs.get(spec.name, 0.0))
+
+
 @contextlib.contextmanager
 def sweep_lock(out: Path):
     """One sweep per output directory at a time: an exclusive ``filelock`` on ``out/.sweep.lock``,
@@ -993,6 +1017,7 @@ def sweep(study: Study, out: Path | None = None, *, workers: int = 1, scheduler:
         n_threads = threads if threads is not None else (
             max(1, (os.cpu_count() or 1) // workers) if scheduler is None else None)
         todo: list[CaseSpec] = []
+        costs: dict[str, float] = {}
         for case in study.cases:
             plan = plan_case(case, out / case.name, overwrite, reuse)
             report.plans[case.name] = plan
@@ -1012,6 +1037,8 @@ def sweep(study: Study, out: Path | None = None, *, workers: int = 1, scheduler:
             if plan.action == "skip":
                 report.results[case.name] = _result_from_run(case.name, out / case.name, "finished", "")
                 continue
+            costs[case.name] = case_cost(case.scene, _fraction_done(out / case.name)
+                                         if plan.action == "resume" else None)
             todo.append(CaseSpec(name=case.name, scene_toml=case.scene.to_toml(),
                                  out_dir=str((out / case.name).resolve()), arch=arch,
                                  threads=case.threads if case.threads is not None else n_threads,
@@ -1036,6 +1063,8 @@ def sweep(study: Study, out: Path | None = None, *, workers: int = 1, scheduler:
         prog = Progress(len(study.cases), out, stream, heartbeat_s, done=done,
                         failed=len(report.results) - done, desc=study.name)
         report.write()
+        if scheduler or workers > 1:
+            todo = largest_first(todo, costs)      # one after another (1 worker): the study's order
         try:
             if todo:
                 if scheduler:
@@ -1217,7 +1246,7 @@ def list_cases(study: Study, out: Path, overwrite: bool = False, reuse: Reuse = 
         if c.scene is not None:
             s = c.scene
             d = s.derived()
-            n = int(round(s.column.width / s.numerics.dx)) * int(round(s.column.height / s.numerics.dx))
+            n = fluid_particles(s)
             rows.append(f"{c.name:16s} X = {c.X:6.2f}  A = {c.A:4.2f}  y0 = {s.column.height:.3g} m  "
                         f"d = {c.params['d']:.4g} m  T_end = {c.params['T_end']:.2f} (t_end = "
                         f"{s.time.t_end:.4g} s)  tank {s.tank.length:.4g} x {s.tank.height:.3g} m  "

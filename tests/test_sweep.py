@@ -325,6 +325,27 @@ def test_sweep_of_finished_cases_runs_nothing_and_reports_outside_renders(tmp_pa
     assert "-> restart (the finished run there was made by other code" in capsys.readouterr().out
 
 
+def test_parallel_workers_take_the_costliest_cases_first(tmp_path, monkeypatch):
+    """Longest processing time first: with two workers the nine study cases start in order of
+    fluid particles x steps (the A = 1 cases, 4x the particles and twice the steps, first), so that
+    no large case runs alone at the end; one worker keeps the study's order."""
+    st = load_study(JANCIK, ["numerics.dx=0.03"])
+    assert not any(c.error for c in st.cases)
+    order = {}
+    monkeypatch.setattr(sweep, "_run_local", lambda todo, workers, report, prog: order.__setitem__(
+        workers, [spec.name for spec in todo]))
+    for workers in (1, 2):
+        sweep.sweep(st, tmp_path / f"w{workers}", workers=workers, stream=io.StringIO())
+    assert order[1] == [c.name for c in st.cases]
+    costs = {c.name: sweep.case_cost(c.scene) for c in st.cases}
+    assert order[2] == sorted(order[1], key=lambda n: -costs[n])
+    assert order[2][:3] == ["A1.00_X3.37", "A1.00_X0.84", "A1.00_X1.68"]   # equal costs: the study's order
+    big, small = st.case("A1.00_X3.37").scene, st.case("A0.25_X3.37").scene
+    assert sweep.fluid_particles(big) == 4 * sweep.fluid_particles(small) == 4 * 20 * 5
+    assert sweep.case_cost(big) == sweep.fluid_particles(big) * big.derived().n_steps
+    assert sweep.case_cost(big, fraction_done=0.75) == pytest.approx(0.25 * sweep.case_cost(big))
+
+
 def test_an_unstable_case_of_todays_code_is_reported_not_rerun(tmp_path, monkeypatch):
     from test_runs import fake_run
     path, st = _one_case_study(tmp_path)
