@@ -6,44 +6,48 @@ at step n are evaluated from (x^n, v^n, rho^n). The very first half-step is set 
 """
 import taichi as ti
 
-from ..physics import FLUID, WALL
+from ..physics import WALL
 from .terms import pair_factors, tait_pressure
 
 
 @ti.kernel
 def start_half_step(s: ti.template()):
     ps = s.ps
-    for i in range(ps.n):
-        if ps.kind[i] == FLUID:
-            dt = s.k[None].dt
-            ps.v_half[i] = ps.v[i] - 0.5 * dt * s.dv[i]
-            ps.rho_half[i] = ps.rho[i] - 0.5 * dt * s.drho[i]
+    for t in range(s.n_fluid_listed[None]):
+        i = s.fluid_list[t]
+        dt = s.k[None].dt
+        ps.v_half[i] = ps.v[i] - 0.5 * dt * s.dv[i]
+        ps.rho_half[i] = ps.rho[i] - 0.5 * dt * s.drho[i]
 
 
 @ti.kernel
 def leapfrog_step(s: ti.template()):
-    """Eqs. (8)-(12) and (4) for every fluid particle; and, for the grid's skin, the largest
+    """Eqs. (8)-(12) and (4) for every fluid particle (``s.fluid_list``); and, for the grid's skin, the largest
     squared move since the last sort into ``s.displacement2`` (a NaN position counts as
     NOT_FINITE, which forces the sort that parks it)."""
     ps = s.ps
     s.displacement2[None] = 0.0
-    for i in range(ps.n):
-        if ps.kind[i] == FLUID:
-            k = s.k[None]
-            dt = k.dt
-            a, r = s.dv[i], s.drho[i]
-            ps.v_half[i] += dt * a                    # eq. (8)
-            ps.rho_half[i] += dt * r                  # eq. (9)
-            ps.x[i] += dt * ps.v_half[i]              # eq. (10)
-            if ti.static(s.periodic):                 # back into [0, breadth) across a periodic z
-                per = s.grid.geo[None].period
-                ps.x[i][2] -= per * ti.floor(ps.x[i][2] / per)
-            ps.v[i] = ps.v_half[i] + 0.5 * dt * a     # eq. (11)
-            ps.rho[i] = ps.rho_half[i] + 0.5 * dt * r  # eq. (12)
-            ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)   # eq. (4)
-            ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
-            ti.atomic_max(s.displacement2[None], s.grid.moved2(ps.x[i], ps.x_ref[i]))
-        elif ti.static(s.has_gate):                   # the gate's dummy particles rise at its speed
+    for t in range(s.n_fluid_listed[None]):
+        i = s.fluid_list[t]
+        k = s.k[None]
+        dt = k.dt
+        a, r = s.dv[i], s.drho[i]
+        # plain stores, not +=: through the list Taichi cannot tell that i is this iteration's
+        # own, and would make every += an atomic add (a compare-and-swap loop on the CPU)
+        ps.v_half[i] = ps.v_half[i] + dt * a              # eq. (8)
+        ps.rho_half[i] = ps.rho_half[i] + dt * r          # eq. (9)
+        x = ps.x[i] + dt * ps.v_half[i]                   # eq. (10)
+        if ti.static(s.periodic):                         # back into [0, breadth) across a periodic z
+            per = s.grid.geo[None].period
+            x[2] -= per * ti.floor(x[2] / per)
+        ps.x[i] = x
+        ps.v[i] = ps.v_half[i] + 0.5 * dt * a             # eq. (11)
+        ps.rho[i] = ps.rho_half[i] + 0.5 * dt * r         # eq. (12)
+        ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)   # eq. (4)
+        ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
+        ti.atomic_max(s.displacement2[None], s.grid.moved2(x, ps.x_ref[i]))
+    if ti.static(s.has_gate):                     # the gate's dummy particles rise at its speed
+        for i in range(ps.n):
             if ps.kind[i] == WALL and ps.v[i][1] != 0.0:
                 ps.x[i] += s.k[None].dt * ps.v[i]
                 ti.atomic_max(s.displacement2[None], s.grid.moved2(ps.x[i], ps.x_ref[i]))

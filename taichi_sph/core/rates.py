@@ -51,18 +51,18 @@ def _rates_pair(s: ti.template(), j, x_ij, r2, a: ti.template()):
 
 @ti.kernel
 def fluid_rates(s: ti.template()):
-    """Dv/Dt (eq. 3 with gravity and eq. 5) and Drho/Dt (eq. 2) of every fluid particle."""
+    """Dv/Dt (eq. 3 with gravity and eq. 5) and Drho/Dt (eq. 2) of every fluid particle (``s.fluid_list``)."""
     ps = s.ps
-    for i in range(ps.n):
-        if ps.kind[i] == FLUID:
-            a = s.RatesAcc(vi=ps.v[i], rhoi=ps.rho[i], p_rho2_i=ps.p_rho2[i],
-                           dv=gravity_vector(s, s.k[None].gravity), div=0.0, diffusion=0.0)
-            s.grid.for_each_neighbour(ps.x[i], _rates_pair, s, a)
-            s.dv[i] = a.dv
-            if ti.static(s.density_diffusion > 0):
-                s.drho[i] = a.rhoi * a.div + s.k[None].ddt_coeff * a.diffusion
-            else:
-                s.drho[i] = a.rhoi * a.div
+    for t in range(s.n_fluid_listed[None]):
+        i = s.fluid_list[t]
+        a = s.RatesAcc(vi=ps.v[i], rhoi=ps.rho[i], p_rho2_i=ps.p_rho2[i],
+                       dv=gravity_vector(s, s.k[None].gravity), div=0.0, diffusion=0.0)
+        s.grid.for_each_neighbour(ps.x[i], _rates_pair, s, a)
+        s.dv[i] = a.dv
+        if ti.static(s.density_diffusion > 0):
+            s.drho[i] = a.rhoi * a.div + s.k[None].ddt_coeff * a.diffusion
+        else:
+            s.drho[i] = a.rhoi * a.div
 
 
 @ti.func
@@ -79,22 +79,22 @@ def shepard_density(s: ti.template()):
     """rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid and wall particles, j = i
     included, eq. (6); into ``s.rho_tmp``."""
     ps = s.ps
-    for i in range(ps.n):
-        if ps.kind[i] == FLUID:
-            a = s.ShepardAcc(num=0.0, den=0.0)
-            s.grid.for_each_neighbour(ps.x[i], _shepard_pair, s, a)
-            s.rho_tmp[i] = a.num / a.den
+    for t in range(s.n_fluid_listed[None]):
+        i = s.fluid_list[t]
+        a = s.ShepardAcc(num=0.0, den=0.0)
+        s.grid.for_each_neighbour(ps.x[i], _shepard_pair, s, a)
+        s.rho_tmp[i] = a.num / a.den
 
 
 @ti.kernel
 def apply_shepard(s: ti.template()):
     """Replace rho^n and shift rho^(n-1/2) by the same amount, so the leapfrog keeps the filter."""
     ps = s.ps
-    for i in range(ps.n):
-        if ps.kind[i] == FLUID:
-            k = s.k[None]
-            delta = s.rho_tmp[i] - ps.rho[i]
-            ps.rho[i] += delta
-            ps.rho_half[i] += delta
-            ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)
-            ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
+    for t in range(s.n_fluid_listed[None]):
+        i = s.fluid_list[t]
+        k = s.k[None]
+        delta = s.rho_tmp[i] - ps.rho[i]
+        ps.rho[i] = ps.rho[i] + delta                  # plain stores: see integrator.leapfrog_step
+        ps.rho_half[i] = ps.rho_half[i] + delta
+        ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)
+        ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])

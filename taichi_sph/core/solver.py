@@ -12,6 +12,14 @@ particles share one set of fields (``kind`` tells them apart), sorted by cell. K
 solver as a compile-time argument and read the constants from one named bundle
 (``constants.py``).
 
+The loops over the fluid (the rates, Shepard, the leapfrog) and over the wet walls (eq. (7)) run
+over two index lists made after each sort, in cell order (``build_work_lists``), not over every
+particle with a test of its kind. Taichi 1.7.4 gives each CPU thread one contiguous share of a
+loop's range, and the particles sorted by cell put the fluid and the wetted walls unevenly along
+it (at rest the fluid fills the bottom of the tank, the tall walls the top); over the lists each
+thread gets the same number of particles that work. A particle's sums are the same whichever
+thread makes them, so the results are bit-for-bit those of the loops over every particle.
+
 The sort is redone only when it is due (Verlet's skin): the grid's cells are ``skin`` wider
 than R h / 3, so a stencil still holds every neighbour within R h while no particle has moved
 more than ``skin`` since the last sort. After each step one kernel finds the largest such
@@ -28,7 +36,7 @@ import numpy as np
 import taichi as ti
 
 from ..config import Scene
-from ..physics import FLUID, GONE, kernel_table_np
+from ..physics import FLUID, GONE, WALL, kernel_table_np
 from ..scene import (Particles as SceneParticles, build_domain, build_particles, build_sensors, gate_travel,
                      wall_reference_support)
 from . import integrator, rates, sensors, walls
@@ -78,6 +86,27 @@ def check_state(s: ti.template()):
                 ti.atomic_min(s.diag[1], r / rho0)
                 ti.atomic_max(s.diag[2], r / rho0)
                 ti.atomic_max(s.diag[3], vi.norm())
+
+
+@ti.kernel
+def build_work_lists(s: ti.template()):
+    """After a sort (and the wet-wall marking): the indices of the fluid particles and of the wet
+    wall particles, each in cell order, into ``s.fluid_list`` and ``s.wet_list``, and their
+    counts. Serial: one pass over the particles per sort."""
+    ps = s.ps
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        nf, nw = 0, 0
+        for i in range(ps.n):
+            k = ps.kind[i]
+            if k == FLUID:
+                s.fluid_list[nf] = i
+                nf += 1
+            elif k == WALL and s.wet[i]:
+                s.wet_list[nw] = i
+                nw += 1
+        s.n_fluid_listed[None] = nf
+        s.n_wet[None] = nw
 
 
 @ti.kernel
@@ -149,6 +178,12 @@ class Solver:
             fb.dense(ti.i, self.n).place(f)
         self.wet = ti.field(ti.i32)                                # walls.mark_wet_walls, after each sort
         fb.dense(ti.i, self.n).place(self.wet)
+        # the work lists of the fluid and wet-wall loops (build_work_lists, after each sort)
+        self.fluid_list, self.wet_list = ti.field(ti.i32), ti.field(ti.i32)
+        fb.dense(ti.i, max(self.n_fluid, 1)).place(self.fluid_list)
+        fb.dense(ti.i, max(self.n_wall, 1)).place(self.wet_list)
+        self.n_fluid_listed, self.n_wet = ti.field(ti.i32), ti.field(ti.i32)
+        fb.place(self.n_fluid_listed, self.n_wet)
         table = kernel_table_np()
         self.table = ti.field(self.real)
         fb.dense(ti.i, len(table)).place(self.table)
@@ -228,6 +263,7 @@ class Solver:
         self.launch(permute_into, self.ps, self.grid.dest, self.spare)
         self.launch(copy_into, self.spare, self.ps)
         walls.wet_walls(self)
+        self.launch(build_work_lists, self)
 
     def extrapolate_walls(self) -> None:
         self.launch(walls.extrapolate_wall_pressure, self)
@@ -356,6 +392,7 @@ class Solver:
             self.ps.from_numpy({**state, "x": arrays["x_ref"], "x_ref": arrays["x_ref"]})
             self.grid.build(self.launch)
             walls.wet_walls(self)                       # as after that sort: at the sort positions
+            build_work_lists(self)
             self.ps.x.from_numpy(np.ascontiguousarray(state["x"]))
             rates.pair_terms(self)
             self.check_displacement()

@@ -40,47 +40,58 @@ def _wall_pair(s: ti.template(), j, x_wf, r2, a: ti.template()):
             a.sum_vw += s.ps.mass[j] / s.ps.rho[j] * w
 
 
+@ti.func
+def set_wall_state(s: ti.template(), i, pw):
+    """Wall particle i takes the pressure pw: rho_w from the inverse of eq. (4), m_w = rho_w V
+    (or rho0 V with ``numerics.wall_mass = "rest"``), and its pair factors."""
+    ps = s.ps
+    k = s.k[None]
+    ps.p[i] = pw
+    ps.rho[i] = tait_density(pw, k.rho0, k.b, k.gamma)
+    if ti.static(s.wall_rest_mass):
+        ps.mass[i] = k.rho0 * k.volume
+    else:
+        ps.mass[i] = ps.rho[i] * k.volume
+    ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
+
+
 @ti.kernel
 def mark_wet_walls(s: ti.template()):
     """After a sort: the wall particles whose grid cell is within the stencil of a cell holding
     fluid (``NeighbourGrid.mark_near_fluid``), i.e. every wall particle with a fluid particle
     within R h plus the skin, and some more. Until the next sort no particle moves more than the
-    skin, so a wall particle not marked has no fluid in its support: its eq. (7) is the empty sum,
-    and it is not looked at (the tall walls above the flow, most of the walls of a 3D tank, cost
-    nothing a step)."""
+    skin, so a wall particle not marked has no fluid in its support: its eq. (7) is the empty sum
+    (p_w = 0), set here once, and it is not looked at again until the next sort (the tall walls
+    above the flow, most of the walls of a 3D tank, cost nothing a step)."""
     ps = s.ps
     for i in range(ps.n):
         if ps.kind[i] == WALL:
             s.wet[i] = s.grid.near_fluid(ps.x[i])
+            if not s.wet[i]:
+                set_wall_state(s, i, 0.0)
 
 
 def wet_walls(s) -> None:
-    """Mark the wet walls after a sort, through the solver's launcher."""
+    """Mark the wet walls after a sort (and set the dry ones), through the solver's launcher."""
     s.grid.mark_near_fluid(s.launch)
     s.launch(mark_wet_walls, s)
 
 
 @ti.kernel
 def extrapolate_wall_pressure(s: ti.template()):
-    """p_w = sum_f (p_f + rho_f g . (x_w - x_f)) W_wf / sum_f W_wf, eq. (7); 0 with no fluid in
-    the support; rho_w from the inverse of eq. (4), m_w = rho_w V."""
+    """p_w = sum_f (p_f + rho_f g . (x_w - x_f)) W_wf / sum_f W_wf, eq. (7), at every wet wall
+    particle (``s.wet_list``; the dry ones hold 0 since the sort); 0 with no fluid in the
+    support; rho_w from the inverse of eq. (4), m_w = rho_w V."""
     ps = s.ps
-    for i in range(ps.n):
-        if ps.kind[i] == WALL:
-            k = s.k[None]
-            a = s.WallAcc(sum_w=0.0, sum_pw=0.0, sum_vw=0.0)
-            if s.wet[i]:
-                s.grid.for_each_neighbour(ps.x[i], _wall_pair, s, a)
-            pw = 0.0
-            if a.sum_w > 0.0:
-                pw = a.sum_pw / a.sum_w
-                if ti.static(s.wall_support):
-                    pw *= wetted_weight(a.sum_vw, ps.w_ref[i], k.wall_support_min)
-                pw = ti.max(pw, k.wall_p_min)
-            ps.p[i] = pw
-            ps.rho[i] = tait_density(pw, k.rho0, k.b, k.gamma)
-            if ti.static(s.wall_rest_mass):
-                ps.mass[i] = k.rho0 * k.volume
-            else:
-                ps.mass[i] = ps.rho[i] * k.volume
-            ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
+    for t in range(s.n_wet[None]):
+        i = s.wet_list[t]
+        k = s.k[None]
+        a = s.WallAcc(sum_w=0.0, sum_pw=0.0, sum_vw=0.0)
+        s.grid.for_each_neighbour(ps.x[i], _wall_pair, s, a)
+        pw = 0.0
+        if a.sum_w > 0.0:
+            pw = a.sum_pw / a.sum_w
+            if ti.static(s.wall_support):
+                pw *= wetted_weight(a.sum_vw, ps.w_ref[i], k.wall_support_min)
+            pw = ti.max(pw, k.wall_p_min)
+        set_wall_state(s, i, pw)
