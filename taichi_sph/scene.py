@@ -70,15 +70,22 @@ def _lattice_count(length: float, dx: float) -> int:
     return max(int(round(length / dx)), 1)
 
 
-def build_particles(scene: Scene) -> Particles:
-    n, t, c, f = scene.numerics, scene.tank, scene.column, scene.fluid
-    dx = n.dx
-    c0 = scene.derived().c0
-    # fluid: a square (cubic) lattice at spacing dx, cell-centred in the column, which spans the
-    # tank's breadth in 3D
+def fluid_lattice(scene: Scene) -> list[int]:
+    """Fluid particles per axis (x, y[, z]) of the column's lattice at spacing dx; it spans the
+    tank's breadth in 3D."""
+    c, dx = scene.column, scene.numerics.dx
     counts = [_lattice_count(c.width, dx), _lattice_count(c.height, dx)]
     if scene.dim == 3:
-        counts.append(_lattice_count(t.breadth, dx))
+        counts.append(_lattice_count(scene.tank.breadth, dx))
+    return counts
+
+
+def build_particles(scene: Scene) -> Particles:
+    n, f = scene.numerics, scene.fluid
+    dx = n.dx
+    c0 = scene.derived().c0
+    # fluid: a square (cubic) lattice at spacing dx, cell-centred in the column
+    counts = fluid_lattice(scene)
     idx = np.meshgrid(*[np.arange(k) for k in counts], indexing="xy")
     fx = np.stack([(i.ravel() + 0.5) * dx for i in idx], axis=1)
     if scene.dim == 3:       # x fastest, then y, then z: the 2D order within each z slice

@@ -82,10 +82,10 @@ of a Dask distributed cluster (``dask.distributed.Client(ADDRESS).get_executor()
 runs ``python -m taichi_sph.simulate`` in a subprocess on the worker, so the output directory
 must be on a file system the workers share, and every worker needs taichi_sph installed. One
 case per worker thread: start workers with ``--nthreads 1`` (or give each case ``--threads``
-and workers with as many cores). With more than one worker, or on Dask, the cases start costliest
-first (fluid particles times steps, :func:`case_cost`), so that no large case starts last and
-runs alone while the other workers idle; one worker runs them in the study's order. Dask's own ``LocalCluster`` is not used locally: on this
-project's 2-core machine it took 1.3 s to start and 0.4-0.5 s to close, against 0.3-0.4 s for
+and workers with as many cores). With more than one worker, or on Dask, the cases start
+costliest first (fluid particles times steps, :func:`case_cost`), so that no large case starts
+last and runs alone while the other workers idle; one worker runs them in the study's order.
+Dask's own ``LocalCluster`` is not used locally: on this project's 2-core machine it took 1.3 s to start and 0.4-0.5 s to close, against 0.3-0.4 s for
 the process pool (two cases of 0.02 s each, both ways), and it would make Dask a dependency of
 every sweep. Progress: a ``tqdm`` bar of cases on a terminal, and one line per event (a case
 started or ended, and every minute the running cases with how far each has got) everywhere.
@@ -132,6 +132,7 @@ from pathlib import Path
 from . import runs
 from .config import ConfigError, Scene, load_defaults, load_scene, loads_scene
 from .runs import Reuse
+from .scene import fluid_lattice
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 DEFAULT_OUT_ROOT = Path("runs") / "study"
@@ -955,12 +956,9 @@ def _fraction_done(case_dir: Path) -> float | None:
         return None
 
 
-
 def fluid_particles(scene: Scene) -> int:
     """The column's fluid particles at the scene's dx (the lattice of ``scene.build_particles``)."""
-    dx = scene.numerics.dx
-    n = round(scene.column.width / dx) * round(scene.column.height / dx)
-    return int(n * (round(scene.tank.breadth / dx) if scene.dim == 3 else 1))
+    return math.prod(fluid_lattice(scene))
 
 
 def case_cost(scene: Scene, fraction_done: float | None = None) -> float:

@@ -262,6 +262,10 @@ class Solver:
         self.grid.build(self.launch)
         self.launch(permute_into, self.ps, self.grid.dest, self.spare)
         self.launch(copy_into, self.spare, self.ps)
+        self._after_sort()
+
+    def _after_sort(self) -> None:
+        """What follows the grid's order: the wet walls (the dry ones set) and the work lists."""
         walls.wet_walls(self)
         self.launch(build_work_lists, self)
 
@@ -391,8 +395,7 @@ class Solver:
             # goes on as if never stopped
             self.ps.from_numpy({**state, "x": arrays["x_ref"], "x_ref": arrays["x_ref"]})
             self.grid.build(self.launch)
-            walls.wet_walls(self)                       # as after that sort: at the sort positions
-            build_work_lists(self)
+            self._after_sort()                          # as after that sort: at the sort positions
             self.ps.x.from_numpy(np.ascontiguousarray(state["x"]))
             rates.pair_terms(self)
             self.check_displacement()
