@@ -6,6 +6,7 @@ The expected numbers come from outside the code under test: closed forms of Gaus
 quadrature), least squares done by hand or by numpy's lstsq, and Monte Carlo draws."""
 import csv
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ import pytest
 from taichi_sph import analysis, study
 from taichi_sph.analysis import study as st
 from taichi_sph.analysis.study import Detector, fit_phase_one, phase_one
+from taichi_sph.analysis.validation import read_ensemble_csv
 from taichi_sph.io.runfile import RunWriter
 from taichi_sph.report import study as report
 
@@ -162,6 +164,14 @@ def test_roundoff_table_and_ensemble(tmp_path):
     assert st.roundoff_from_ensemble(path) == pytest.approx(0.01 / 0.47, rel=1e-12)
     table = st.roundoff_table(path)
     assert st.roundoff_rel(100, table) == pytest.approx(0.01 / 0.47) and st.roundoff_rel(60, table) == 0.08
+    # the validation's ensemble.csv opens with a '#' provenance block, as the committed one does
+    commented = tmp_path / "commented.csv"
+    commented.write_text("# taichi_sph: the ensemble\n# phi1: the phase-one force\n" + path.read_text())
+    assert st.roundoff_from_ensemble(commented) == pytest.approx(0.01 / 0.47, rel=1e-12)
+    committed = Path(st.__file__).resolve().parents[2] / "renders" / "validation" / "ensemble.csv"
+    if committed.exists():
+        phi = [r["phi1"] for r in read_ensemble_csv(committed)]
+        assert st.roundoff_from_ensemble(committed) == pytest.approx(np.std(phi, ddof=1) / np.mean(phi))
     (tmp_path / "bad.csv").write_text("seed,P1\n1,3\n")
     with pytest.raises(ValueError, match="phi1"):
         st.roundoff_from_ensemble(tmp_path / "bad.csv")

@@ -47,7 +47,7 @@ def test_jancik2021_expands_to_the_nine_cases():
         assert c.params["d"] in (0.505, 1.01, 2.02) or min(abs(c.params["d"] - v) for v in (0.505, 1.01, 2.02)) < 1e-12
         T_end = max(8.0, c.X + 6.0)
         assert s.time.t_end == pytest.approx(T_end * math.sqrt(y0 / G))
-        assert s.tank.height == pytest.approx(max(1.2, 6 * y0))
+        assert s.tank.height == pytest.approx(max(1.2, 12 * y0))
         assert s.numerics.dx == 0.003
         assert s.output.frame_interval == 0.02
         assert any(a.name == "wall" and a.wall == "right" for a in s.sensors.arrays)

@@ -285,8 +285,8 @@ def roundoff_from_ensemble(path) -> float:
     """Relative standard deviation of the phase-one force over an ensemble of realisations:
     the column ``phi1`` of ``path`` (the validation's ``ensemble.csv``, one row per realisation)."""
     path = Path(path)
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    with open(path, newline="", encoding="utf-8") as fh:      # '#' lines: the CSV's provenance header
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
     if not rows or "phi1" not in rows[0]:
         raise ValueError(f"{path}: no column 'phi1'")
     v = np.array([float(r["phi1"]) for r in rows if r["phi1"] not in ("", "nan")])
