@@ -117,15 +117,14 @@ class NeighbourGrid:
         self.cell_of, self.rank, self.dest, self.order = (ti.field(ti.i32) for _ in range(4))
         for f in (self.cell_of, self.rank, self.dest, self.order):
             fb.dense(ti.i, n).place(f)
-        self.wet_cell, self.cell_tmp = ti.field(ti.i32), ti.field(ti.i32)   # cells near fluid (wet_walls)
+        self.wet_cell = ti.field(ti.i32)      # cells near fluid: the stamp of the sort that marked them
         fb.dense(ti.i, nc).place(self.wet_cell)
-        fb.dense(ti.i, nc).place(self.cell_tmp)
-        self.n_out = ti.field(ti.i32)
+        self.n_out, self.wet_stamp = ti.field(ti.i32), ti.field(ti.i32)
         # geometry as run-time values (in memory, like kernel arguments): origin, 1 / cell, box
         self.geo = ti.types.struct(origin=ti.types.vector(self.dim, real), inv_cell=ti.types.vector(self.dim, real),
                                    lo=ti.types.vector(self.dim, real), hi=ti.types.vector(self.dim, real),
                                    period=real, support2=real).field()
-        fb.place(self.n_out, self.geo)
+        fb.place(self.n_out, self.wet_stamp, self.geo)
 
     def initialise(self, support2: float) -> None:
         """Set the geometry and the squared kernel support (R h)^2 of the neighbour loop, and
@@ -135,6 +134,8 @@ class NeighbourGrid:
                           "lo": list(s.lo), "hi": list(s.hi), "period": s.period_z, "support2": support2}
         self.count.fill(0)
         self.n_out[None] = 0
+        self.wet_cell.fill(0)
+        self.wet_stamp[None] = 0
 
     # ------------------------------------------------------------------ binning
     @ti.func
@@ -233,46 +234,50 @@ class NeighbourGrid:
 
     # ------------------------------------------------------------------ cells near fluid
     @ti.kernel
-    def mark_fluid_cells(self):
-        """wet_cell = 1 where a cell holds a fluid particle (at the positions of the sort)."""
-        for c in range(self.ncells):
-            self.wet_cell[c] = 0
+    def mark_fluid_boxes(self):
+        """After a sort: every cell within ``sub`` cells, along each axis, of a cell holding a
+        fluid particle (at the positions of the sort) takes this sort's stamp in wet_cell.
+
+        The work follows the fluid, not the grid: (2 sub + 1)^d stores per fluid particle and
+        nothing for the empty cells (a tall tank's grid holds 40 times more cells than fluid
+        particles), and nothing to clear: a cell stamped by an earlier sort reads as dry."""
+        self.wet_stamp[None] += 1
+        S = ti.static(self.sub)
         for i in range(self.n):
             if self.kind[i] == FLUID:
-                self.wet_cell[self.cell_id(self.cell_xyz(self.pos[i]))] = 1
+                stamp = self.wet_stamp[None]
+                c = self.cell_xyz(self.pos[i])
+                if ti.static(self.dim == 2):
+                    for dy in range(-S, S + 1):
+                        for dx in range(-S, S + 1):
+                            self._stamp(c + ti.Vector([dx, dy]), stamp)
+                else:
+                    for dz in range(-S, S + 1):
+                        for dy in range(-S, S + 1):
+                            for dx in range(-S, S + 1):
+                                self._stamp(c + ti.Vector([dx, dy, dz]), stamp)
 
-    @ti.kernel
-    def dilate(self, axis: ti.template()):
-        """wet_cell spread by ``sub`` cells each way along one axis (a separable box dilation,
-        through cell_tmp; z wraps round when periodic)."""
-        S = ti.static(self.sub)
-        for c in range(self.ncells):
-            self.cell_tmp[c] = self.wet_cell[c]
-        for c in range(self.ncells):
-            q = c // self.nx
-            idx = ti.Vector([c % self.nx, q % self.ny, q // self.ny])
-            n_axis = ti.static([self.nx, self.ny, self.nz][axis])
-            stride = ti.static([1, self.nx, self.nx * self.ny][axis])
-            v = 0
-            for d in ti.static(range(-S, S + 1)):
-                k = idx[axis] + d
-                if ti.static(axis == 2 and self.periodic):
-                    k = (k + n_axis) % n_axis
-                if 0 <= k < n_axis:
-                    v = ti.max(v, self.cell_tmp[c + (k - idx[axis]) * stride])
-            self.wet_cell[c] = v
+    @ti.func
+    def _stamp(self, c, stamp):
+        """wet_cell = stamp at cell c if it lies in the grid (z wrapped round when periodic)."""
+        k = c
+        if ti.static(self.periodic):
+            k[2] = (k[2] + self.nz) % self.nz
+        inside = 0 <= k[0] < self.nx and 0 <= k[1] < self.ny
+        if ti.static(self.dim == 3):
+            inside = inside and 0 <= k[2] < self.nz
+        if inside:
+            self.wet_cell[self.cell_id(k)] = stamp
 
     def mark_near_fluid(self, launch) -> None:
-        """wet_cell = 1 for every cell within ``sub`` cells of a cell holding fluid, along each
-        axis: a box around every fluid particle at least R h plus the skin wide."""
-        launch(self.mark_fluid_cells)
-        for axis in range(self.dim):
-            launch(self.dilate, axis)
+        """Mark every cell within ``sub`` cells of a cell holding fluid, along each axis: a box
+        around every fluid particle at least R h plus the skin wide (``near_fluid``)."""
+        launch(self.mark_fluid_boxes)
 
     @ti.func
     def near_fluid(self, p) -> ti.i32:
-        """Whether point p's cell is marked by :meth:`mark_near_fluid`."""
-        return self.wet_cell[self.cell_id(self.cell_xyz(p))]
+        """Whether point p's cell is marked by the last :meth:`mark_near_fluid`."""
+        return self.wet_cell[self.cell_id(self.cell_xyz(p))] == self.wet_stamp[None]
 
     # ------------------------------------------------------------------ the neighbour loop
     @ti.func
