@@ -184,3 +184,32 @@ def test_double_precision_run(configs_dir, tmp_path):
         assert run.attrs["precision"] == "f64"
         s = run.sensors()
     assert s.pressure.shape[0] > 10 and (s.pressure == s.pressure).all()
+
+
+def _kernel_with_a_bad_name():
+    import taichi as ti
+
+    @ti.kernel
+    def bad() -> ti.f32:
+        return undefined_name_in_a_kernel + 1.0  # noqa: F821
+
+    return bad
+
+
+def test_the_source_memo_reuses_taichis_texts_and_keeps_its_error_messages(ti_cpu):
+    """A kernel made again from the same source (as for every new Solver) reads its source lines
+    and node positions from the memo (source_memo.py), and Taichi's error message, with the
+    file, line and caret, is the same text both times."""
+    import taichi as ti
+    from taichi_sph.core import source_memo
+    assert source_memo.install()
+    messages = []
+    for _ in range(2):
+        with pytest.raises(ti.TaichiCompilationError) as err:
+            _kernel_with_a_bad_name()()
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert "undefined_name_in_a_kernel" in messages[0] and "test_backend.py" in messages[0]
+    assert "^" in messages[0]                                       # the caret under the bad node
+    from taichi.lang import kernel_impl
+    assert kernel_impl.getsourcelines(_kernel_with_a_bad_name)[0][0].startswith("def _kernel_with_a_bad_name")

@@ -47,6 +47,8 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
         return _started
     import taichi as ti
 
+    from . import source_memo
+    source_memo.install()                 # a new Solver's kernels are made faster; nothing else changes
     kwargs = dict(default_fp=ti.f64 if precision == "f64" else ti.f32, default_ip=ti.i32,
                   debug=debug, offline_cache=True, fast_math=FAST_MATH)
     if quiet:
