@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import analysis
+from . import rel_to_repo
 from ..analysis import study as st
 from ..io.runfile import RunFile
 
@@ -260,7 +261,7 @@ def write_fits(sa: st.StudyAnalysis, path: Path, compare: list[st.StudyAnalysis]
 # ============================================================================ Markdown
 def _roundoff_source(table, ensemble) -> str:
     entries = ", ".join(f"{s:.1%} from y0/dx = {n:g}" for n, s in table)
-    src = (f"at y0/dx = {st.ENSEMBLE_Y0_DX} the ensemble `{ensemble}`, elsewhere the README's repeated runs"
+    src = (f"at y0/dx = {st.ENSEMBLE_Y0_DX} the ensemble `{rel_to_repo(ensemble)}`, elsewhere the README's repeated runs"
            if ensemble else "the README's repeated runs of lobovsky_03, two or three each")
     return f"{entries}; sources: {src}; `ROUNDOFF_PHI1` in `taichi_sph/analysis/study.py`"
 
