@@ -63,7 +63,6 @@ through the least squares.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import tomllib
@@ -74,6 +73,7 @@ import numpy as np
 
 from ..io.runfile import RunFile, RunFileError
 from .filter import DEFAULT_TAU_T, gaussian_time_filter
+from .validation import read_ensemble_csv
 from .force import array_groups
 from .reference import paper_force_fit
 from .results import Results, load_results
@@ -285,11 +285,10 @@ def roundoff_from_ensemble(path) -> float:
     """Relative standard deviation of the phase-one force over an ensemble of realisations:
     the column ``phi1`` of ``path`` (the validation's ``ensemble.csv``, one row per realisation)."""
     path = Path(path)
-    with open(path, newline="", encoding="utf-8") as fh:      # '#' lines: the CSV's provenance header
-        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    rows = read_ensemble_csv(path)
     if not rows or "phi1" not in rows[0]:
         raise ValueError(f"{path}: no column 'phi1'")
-    v = np.array([float(r["phi1"]) for r in rows if r["phi1"] not in ("", "nan")])
+    v = np.array([r["phi1"] for r in rows], dtype=float)
     v = v[np.isfinite(v)]
     if v.size < 2:
         raise ValueError(f"{path}: fewer than two finite 'phi1' values")

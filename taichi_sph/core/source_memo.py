@@ -5,8 +5,9 @@ instance of every kernel, and of every ``ti.func`` it calls, for each new ``Solv
 instance it reads the function's source lines again (``inspect``, tokenising the whole file) and
 formats a debug position, with a caret line drawn by ``textwrap``, for every node of the syntax
 tree. Both depend only on the source, which does not change while a process runs, yet they were
-about 40 % of the time it took to make a small scene's solver (a test's 20 x 10 particles:
-51 s against 41 s with the positions memoized, on the 2-core machine while it ran other jobs).
+about 30 % of the time it took to make and run a small scene's solver (a test's 20 x 10 particles:
+51 s without the memos, 41 s with the positions memoized, 36 s with both, on the 2-core machine
+while it ran other jobs).
 
 ``install()`` memoizes the two: the source lines per function object, and each position's text
 per (file, function, node coordinates). The memoized values are the strings Taichi would have
@@ -77,5 +78,4 @@ def install() -> bool:
 def _code_key(obj):
     """A key that names one piece of source: the function's code object (what ``inspect`` reads
     the lines of), or None for anything else (left to Taichi)."""
-    code = getattr(obj, "__code__", None)
-    return code if code is not None else None
+    return getattr(obj, "__code__", None)
