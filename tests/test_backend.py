@@ -81,6 +81,18 @@ def _child(tmp_path, arch, precision="f32", threads=0):
     return json.loads(line[-1][len("REPORT"):])
 
 
+def test_cpu_loops_are_shared_out_in_tasks_not_in_one_share_per_thread(ti_cpu):
+    """backend.init turns off Taichi's one share per thread, and the particle loops run in blocks,
+    one block a task; the task size is not Taichi's default, so no kernel from the offline cache
+    compiled with the shares (whose switch is not in the cache key) is reused."""
+    import taichi as ti
+    from taichi_sph.core import backend
+    cfg = ti.lang.impl.current_cfg()
+    assert cfg.make_cpu_multithreading_loop is backend.CPU_SHARES_PER_THREAD is False
+    assert cfg.default_cpu_block_dim == backend.CPU_TASK_ITEMS != 32
+    assert backend.loop_blocks() == backend.Blocks(backend.STREAM_BLOCK, backend.PAIR_BLOCK, 1)
+
+
 def test_session_backend_computes_what_numpy_does_in_single_precision(ti_cpu):
     """The tests' backend (cpu, f32) runs what it reports, in f32, and its results match numpy."""
     import taichi as ti

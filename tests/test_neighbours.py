@@ -17,10 +17,16 @@ def _by_id(solver, array) -> np.ndarray:
     return out
 
 
-def test_graphs_replay_the_direct_launches_bit_for_bit(ti_cpu, configs_dir):
+def test_graphs_replay_the_direct_launches_bit_for_bit_whatever_the_blocks(ti_cpu, configs_dir):
+    """The graphs against direct launches, and the particle loops in the default blocks against
+    ragged ones (7 and 3 particles, so every loop ends inside a block): the same results."""
+    from taichi_sph.core.backend import Blocks, loop_blocks
     from taichi_sph.core.solver import Solver
     scene = _scene(configs_dir)
-    a, b = Solver(scene, use_graphs=True), Solver(scene, use_graphs=False)
+    odd = Blocks(stream=7, pairs=3, tasks=1)
+    assert odd != loop_blocks()
+    a, b = Solver(scene, use_graphs=True), Solver(scene, use_graphs=False, blocks=odd)
+    assert b.grid.blocks == b.ps.blocks == odd and a.blocks == loop_blocks()
     for k in range(60):
         a.step(k % 5 == 0 and 0 or -1)
         b.step(k % 5 == 0 and 0 or -1)

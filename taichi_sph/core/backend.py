@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from typing import NamedTuple
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no network access from `import taichi`
 
@@ -17,6 +18,36 @@ ARCHES = ("cpu", "gpu", "cuda", "vulkan", "metal")
 # core against the ndarray core of 4be3974, tests/test_device_reference.py), and on the 2-core
 # machine it was also faster: 2.8-4.3 against 4.4-5.3 ms a step of lobovsky_03 at 200 x 100.
 FAST_MATH = False
+# How the CPU threads share a parallel loop. Taichi 1.7.4's default (``make_cpu_multithreading_loop``)
+# cuts every loop into one contiguous share per thread, each at least 512 items: a thread that
+# starts late (woken late, or slowed by the host) leaves its share undone while the other waits,
+# and a loop of fewer than 1024 items (the wet walls) runs on one thread. Turned off, the threads
+# take tasks of CPU_TASK_ITEMS iterations until none are left. The particle loops go further
+# (``loop_blocks``): each iteration is a block of particles done by a serial inner loop, one block a
+# task, so that constants and field addresses are loaded once a block, as in Taichi's shares, not
+# once a particle: STREAM_BLOCK particles in the cheap loops (the sort, the leapfrog), PAIR_BLOCK
+# in the neighbour sums. Chosen from paired A/Bs of lobovsky_03 in motion on the 2-core machine
+# (2026-12-19, renders/benchmark/REPORT.md): a step with Taichi's shares took 1.06-1.21 times as
+# long as with these blocks (medians at three moments of the flow), with blocks of 256 / 32 0.96-1.02.
+CPU_SHARES_PER_THREAD = False
+CPU_TASK_ITEMS = 64
+STREAM_BLOCK = 2048
+PAIR_BLOCK = 512
+
+
+class Blocks(NamedTuple):
+    """How a per-particle loop runs on the running backend (``loop_blocks``)::
+
+        B = ti.static(s.blocks.pairs)              # or .stream
+        ti.loop_config(block_dim=s.blocks.tasks)
+        for b in range((n + B - 1) // B):
+            for i in range(b * B, ti.min(b * B + B, n)): ...
+    """
+    stream: int                 # particles a block in a cheap loop
+    pairs: int                  # particles a block in a neighbour sum
+    tasks: int | None           # ti.loop_config(block_dim=...) of the loop over blocks
+
+
 _started: dict | None = None
 
 
@@ -55,6 +86,10 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
         kwargs["log_level"] = ti.WARN
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
+    # (CPU only; also for a GPU request that falls back to the CPU. default_cpu_block_dim is in
+    # Taichi's offline-cache key, make_cpu_multithreading_loop is not: CPU_TASK_ITEMS differs from
+    # Taichi's 32, so no kernel cached with the shares is reused)
+    kwargs.update(make_cpu_multithreading_loop=CPU_SHARES_PER_THREAD, default_cpu_block_dim=CPU_TASK_ITEMS)
     arches = _arch_list(ti, arch)
     ti.init(arch=arches if len(arches) > 1 or arch != "cpu" else arches[0], **kwargs)
     actual = ti.lang.impl.current_cfg().arch
@@ -67,6 +102,16 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
                 "threads": threads or os.cpu_count(), "taichi_version": ti.__version__,
                 "is_cpu": actual in (ti.x64, ti.arm64)}
     return _started
+
+
+def loop_blocks() -> Blocks:
+    """The particle loops' blocks on the running backend: on the CPU, blocks of STREAM_BLOCK or
+    PAIR_BLOCK particles, one block a task; on a GPU one particle a block (a thread each) and the
+    backend's own thread blocks."""
+    import taichi as ti
+    if ti.lang.impl.current_cfg().arch in (ti.x64, ti.arm64):
+        return Blocks(stream=STREAM_BLOCK, pairs=PAIR_BLOCK, tasks=1)
+    return Blocks(stream=1, pairs=1, tasks=None)
 
 
 def default_arch() -> str:

@@ -32,6 +32,7 @@ import taichi as ti
 
 from ..physics import FLUID, GONE, WALL  # noqa: F401  (the kinds, for the grid's users)
 from ..scene import Domain
+from .backend import Blocks, loop_blocks
 
 # Grid cells per kernel support radius: cells of about h and a 7-cell stencil row, which halves
 # the rates kernel against rows of 3 cells of 3h (fewer candidates outside the support) for a
@@ -96,7 +97,7 @@ class NeighbourGrid:
     caller's FieldsBuilder ``fb``. ``build`` bins and orders the particles; ``for_each_neighbour``
     is the one neighbour loop of every kernel."""
 
-    def __init__(self, spec: GridSpec, n: int, pos, kind, fb: ti.FieldsBuilder, real):
+    def __init__(self, spec: GridSpec, n: int, pos, kind, fb: ti.FieldsBuilder, real, blocks: Blocks | None = None):
         self.spec = spec
         self.n = n
         self.dim = spec.dim
@@ -107,6 +108,7 @@ class NeighbourGrid:
         self.ny = spec.shape[1]
         self.nz = spec.shape[2] if self.dim == 3 else 1
         self.periodic = spec.period_z > 0
+        self.blocks = blocks or loop_blocks()    # how the particle loops run (backend.loop_blocks)
         nc = spec.ncells
         self.count = ti.field(ti.i32)
         self.start = ti.field(ti.i32)
@@ -158,25 +160,34 @@ class NeighbourGrid:
     def count_cells(self):
         """Cell of every particle and its slot in the cell; ``count`` must start at zero (the
         scan leaves it so)."""
+        B = ti.static(self.blocks.stream)
+        ti.loop_config(block_dim=self.blocks.tasks)
+        for b in range((self.n + B - 1) // B):
+            for i in range(b * B, ti.min(b * B + B, self.n)):
+                self._bin(i)
+
+    @ti.func
+    def _bin(self, i):
+        """Particle i's cell (the parked bucket if it has left the box or is not finite; it is then
+        GONE) and its slot in the cell."""
         g = self.geo[None]
-        for i in range(self.n):
-            parked = self.ncells
-            c = parked
-            if self.kind[i] != GONE:
-                p = self.pos[i]
-                ok = True
-                for a in ti.static(range(self.dim)):
-                    inside = p[a] >= g.lo[a] and p[a] <= g.hi[a]
-                    if ti.static(self.periodic and a == 2):
-                        inside = not ti.math.isnan(p[a])
-                    ok = ok and inside and not ti.math.isnan(p[a])
-                if ok:
-                    c = self.cell_id(self.cell_xyz(p))
-                else:
-                    self.kind[i] = GONE
-                    ti.atomic_add(self.n_out[None], 1)
-            self.cell_of[i] = c
-            self.rank[i] = ti.atomic_add(self.count[c], 1)
+        parked = self.ncells
+        c = parked
+        if self.kind[i] != GONE:
+            p = self.pos[i]
+            ok = True
+            for a in ti.static(range(self.dim)):
+                inside = p[a] >= g.lo[a] and p[a] <= g.hi[a]
+                if ti.static(self.periodic and a == 2):
+                    inside = not ti.math.isnan(p[a])
+                ok = ok and inside and not ti.math.isnan(p[a])
+            if ok:
+                c = self.cell_id(self.cell_xyz(p))
+            else:
+                self.kind[i] = GONE
+                ti.atomic_add(self.n_out[None], 1)
+        self.cell_of[i] = c
+        self.rank[i] = ti.atomic_add(self.count[c], 1)
 
     @ti.kernel
     def exclusive_scan(self):
@@ -212,19 +223,30 @@ class NeighbourGrid:
         previous relative order whatever order the atomic counts came in, so the sort is
         deterministic on every backend (the parked bucket is left unsorted; its particles take
         part in nothing)."""
-        for i in range(self.n):
-            self.order[self.start[self.cell_of[i]] + self.rank[i]] = i
-        for c in range(self.ncells):
-            lo, hi = self.start[c], self.start[c + 1]
-            for k in range(lo + 1, hi):            # insertion sort by previous index (cells are small)
-                v = self.order[k]
-                m = k - 1
-                while m >= lo and self.order[m] > v:
-                    self.order[m + 1] = self.order[m]
-                    m -= 1
-                self.order[m + 1] = v
-        for k in range(self.n):
-            self.dest[self.order[k]] = k
+        B = ti.static(self.blocks.stream)
+        ti.loop_config(block_dim=self.blocks.tasks)
+        for b in range((self.n + B - 1) // B):
+            for i in range(b * B, ti.min(b * B + B, self.n)):
+                self.order[self.start[self.cell_of[i]] + self.rank[i]] = i
+        ti.loop_config(block_dim=self.blocks.tasks)
+        for b in range((self.ncells + B - 1) // B):
+            for c in range(b * B, ti.min(b * B + B, self.ncells)):
+                self._sort_cell(self.start[c], self.start[c + 1])
+        ti.loop_config(block_dim=self.blocks.tasks)
+        for b in range((self.n + B - 1) // B):
+            for k in range(b * B, ti.min(b * B + B, self.n)):
+                self.dest[self.order[k]] = k
+
+    @ti.func
+    def _sort_cell(self, lo, hi):
+        """Insertion sort of order[lo:hi] (one cell: a few particles) by previous index."""
+        for k in range(lo + 1, hi):
+            v = self.order[k]
+            m = k - 1
+            while m >= lo and self.order[m] > v:
+                self.order[m + 1] = self.order[m]
+                m -= 1
+            self.order[m + 1] = v
 
     def build(self, launch) -> None:
         """Count, scan and compute every particle's place in cell order (``dest``)."""
@@ -242,20 +264,26 @@ class NeighbourGrid:
         nothing for the empty cells (a tall tank's grid holds 40 times more cells than fluid
         particles), and nothing to clear: a cell stamped by an earlier sort reads as dry."""
         self.wet_stamp[None] += 1
+        B = ti.static(self.blocks.stream)
+        ti.loop_config(block_dim=self.blocks.tasks)
+        for b in range((self.n + B - 1) // B):
+            for i in range(b * B, ti.min(b * B + B, self.n)):
+                if self.kind[i] == FLUID:
+                    self._stamp_box(self.cell_xyz(self.pos[i]), self.wet_stamp[None])
+
+    @ti.func
+    def _stamp_box(self, c, stamp):
+        """wet_cell = stamp in the (2 sub + 1)^d cells around cell c."""
         S = ti.static(self.sub)
-        for i in range(self.n):
-            if self.kind[i] == FLUID:
-                stamp = self.wet_stamp[None]
-                c = self.cell_xyz(self.pos[i])
-                if ti.static(self.dim == 2):
-                    for dy in range(-S, S + 1):
-                        for dx in range(-S, S + 1):
-                            self._stamp(c + ti.Vector([dx, dy]), stamp)
-                else:
-                    for dz in range(-S, S + 1):
-                        for dy in range(-S, S + 1):
-                            for dx in range(-S, S + 1):
-                                self._stamp(c + ti.Vector([dx, dy, dz]), stamp)
+        if ti.static(self.dim == 2):
+            for dy in range(-S, S + 1):
+                for dx in range(-S, S + 1):
+                    self._stamp(c + ti.Vector([dx, dy]), stamp)
+        else:
+            for dz in range(-S, S + 1):
+                for dy in range(-S, S + 1):
+                    for dx in range(-S, S + 1):
+                        self._stamp(c + ti.Vector([dx, dy, dz]), stamp)
 
     @ti.func
     def _stamp(self, c, stamp):

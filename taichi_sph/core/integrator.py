@@ -27,30 +27,42 @@ def leapfrog_step(s: ti.template()):
     NOT_FINITE, which forces the sort that parks it)."""
     ps = s.ps
     s.displacement2[None] = 0.0
-    for t in range(s.n_fluid_listed[None]):
-        i = s.fluid_list[t]
-        k = s.k[None]
-        dt = k.dt
-        a, r = s.dv[i], s.drho[i]
-        # plain stores, not +=: through the list Taichi cannot tell that i is this iteration's
-        # own, and would make every += an atomic add (a compare-and-swap loop on the CPU)
-        ps.v_half[i] = ps.v_half[i] + dt * a              # eq. (8)
-        ps.rho_half[i] = ps.rho_half[i] + dt * r          # eq. (9)
-        x = ps.x[i] + dt * ps.v_half[i]                   # eq. (10)
-        if ti.static(s.periodic):                         # back into [0, breadth) across a periodic z
-            per = s.grid.geo[None].period
-            x[2] -= per * ti.floor(x[2] / per)
-        ps.x[i] = x
-        ps.v[i] = ps.v_half[i] + 0.5 * dt * a             # eq. (11)
-        ps.rho[i] = ps.rho_half[i] + 0.5 * dt * r         # eq. (12)
-        ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)   # eq. (4)
-        ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
-        ti.atomic_max(s.displacement2[None], s.grid.moved2(x, ps.x_ref[i]))
+    n = s.n_fluid_listed[None]
+    B = ti.static(s.blocks.stream)
+    ti.loop_config(block_dim=s.blocks.tasks)
+    for b in range((n + B - 1) // B):
+        moved2 = 0.0
+        for t in range(b * B, ti.min(b * B + B, n)):
+            moved2 = ti.max(moved2, _leapfrog_one(s, s.fluid_list[t]))
+        ti.atomic_max(s.displacement2[None], moved2)           # one atomic a block
     if ti.static(s.has_gate):                     # the gate's dummy particles rise at its speed
         for i in range(ps.n):
             if ps.kind[i] == WALL and ps.v[i][1] != 0.0:
                 ps.x[i] += s.k[None].dt * ps.v[i]
                 ti.atomic_max(s.displacement2[None], s.grid.moved2(ps.x[i], ps.x_ref[i]))
+
+
+@ti.func
+def _leapfrog_one(s: ti.template(), i):
+    """Eqs. (8)-(12) and (4) for fluid particle i; its squared move since the last sort."""
+    ps = s.ps
+    k = s.k[None]
+    dt = k.dt
+    a, r = s.dv[i], s.drho[i]
+    # plain stores, not +=: through the list Taichi cannot tell that i is this iteration's
+    # own, and would make every += an atomic add (a compare-and-swap loop on the CPU)
+    ps.v_half[i] = ps.v_half[i] + dt * a              # eq. (8)
+    ps.rho_half[i] = ps.rho_half[i] + dt * r          # eq. (9)
+    x = ps.x[i] + dt * ps.v_half[i]                   # eq. (10)
+    if ti.static(s.periodic):                         # back into [0, breadth) across a periodic z
+        per = s.grid.geo[None].period
+        x[2] -= per * ti.floor(x[2] / per)
+    ps.x[i] = x
+    ps.v[i] = ps.v_half[i] + 0.5 * dt * a             # eq. (11)
+    ps.rho[i] = ps.rho_half[i] + 0.5 * dt * r         # eq. (12)
+    ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)   # eq. (4)
+    ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
+    return s.grid.moved2(x, ps.x_ref[i])
 
 
 @ti.kernel

@@ -52,17 +52,25 @@ def _rates_pair(s: ti.template(), j, x_ij, r2, a: ti.template()):
 @ti.kernel
 def fluid_rates(s: ti.template()):
     """Dv/Dt (eq. 3 with gravity and eq. 5) and Drho/Dt (eq. 2) of every fluid particle (``s.fluid_list``)."""
+    n = s.n_fluid_listed[None]
+    B = ti.static(s.blocks.pairs)
+    ti.loop_config(block_dim=s.blocks.tasks)
+    for b in range((n + B - 1) // B):
+        for t in range(b * B, ti.min(b * B + B, n)):
+            _fluid_rates_one(s, s.fluid_list[t])
+
+
+@ti.func
+def _fluid_rates_one(s: ti.template(), i):
     ps = s.ps
-    for t in range(s.n_fluid_listed[None]):
-        i = s.fluid_list[t]
-        a = s.RatesAcc(vi=ps.v[i], rhoi=ps.rho[i], p_rho2_i=ps.p_rho2[i],
-                       dv=gravity_vector(s, s.k[None].gravity), div=0.0, diffusion=0.0)
-        s.grid.for_each_neighbour(ps.x[i], _rates_pair, s, a)
-        s.dv[i] = a.dv
-        if ti.static(s.density_diffusion > 0):
-            s.drho[i] = a.rhoi * a.div + s.k[None].ddt_coeff * a.diffusion
-        else:
-            s.drho[i] = a.rhoi * a.div
+    a = s.RatesAcc(vi=ps.v[i], rhoi=ps.rho[i], p_rho2_i=ps.p_rho2[i],
+                   dv=gravity_vector(s, s.k[None].gravity), div=0.0, diffusion=0.0)
+    s.grid.for_each_neighbour(ps.x[i], _rates_pair, s, a)
+    s.dv[i] = a.dv
+    if ti.static(s.density_diffusion > 0):
+        s.drho[i] = a.rhoi * a.div + s.k[None].ddt_coeff * a.diffusion
+    else:
+        s.drho[i] = a.rhoi * a.div
 
 
 @ti.func
@@ -79,11 +87,15 @@ def shepard_density(s: ti.template()):
     """rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid and wall particles, j = i
     included, eq. (6); into ``s.rho_tmp``."""
     ps = s.ps
-    for t in range(s.n_fluid_listed[None]):
-        i = s.fluid_list[t]
-        a = s.ShepardAcc(num=0.0, den=0.0)
-        s.grid.for_each_neighbour(ps.x[i], _shepard_pair, s, a)
-        s.rho_tmp[i] = a.num / a.den
+    n = s.n_fluid_listed[None]
+    B = ti.static(s.blocks.pairs)
+    ti.loop_config(block_dim=s.blocks.tasks)
+    for b in range((n + B - 1) // B):
+        for t in range(b * B, ti.min(b * B + B, n)):
+            i = s.fluid_list[t]
+            a = s.ShepardAcc(num=0.0, den=0.0)
+            s.grid.for_each_neighbour(ps.x[i], _shepard_pair, s, a)
+            s.rho_tmp[i] = a.num / a.den
 
 
 @ti.kernel

@@ -14,11 +14,11 @@ solver as a compile-time argument and read the constants from one named bundle
 
 The loops over the fluid (the rates, Shepard, the leapfrog) and over the wet walls (eq. (7)) run
 over two index lists made after each sort, in cell order (``build_work_lists``), not over every
-particle with a test of its kind. Taichi 1.7.4 gives each CPU thread one contiguous share of a
-loop's range, and the particles sorted by cell put the fluid and the wetted walls unevenly along
-it (at rest the fluid fills the bottom of the tank, the tall walls the top); over the lists each
-thread gets the same number of particles that work. A particle's sums are the same whichever
-thread makes them, so the results are bit-for-bit those of the loops over every particle.
+particle with a test of its kind. The particle loops of the step and of the sort run in blocks, one block a
+task, that the CPU threads take until none are left (``backend.loop_blocks``), not as Taichi
+1.7.4's one fixed share per thread: a thread that starts late or is slowed by the machine does
+fewer blocks and the other more. A particle's sums are the same whichever thread makes them, so
+the results are bit-for-bit the same for any blocks and any schedule (tests/test_neighbours.py).
 
 The sort is redone only when it is due (Verlet's skin): the grid's cells are ``skin`` wider
 than R h / 3, so a stencil still holds every neighbour within R h while no particle has moved
@@ -40,6 +40,7 @@ from ..physics import FLUID, GONE, WALL, kernel_table_np
 from ..scene import (Particles as SceneParticles, build_domain, build_particles, build_sensors, gate_travel,
                      wall_reference_support)
 from . import integrator, rates, sensors, walls
+from .backend import Blocks, loop_blocks
 from .constants import DENSITY_DIFFUSION, Constants
 from .grid import DISPLACEMENT_BLOCK, STENCIL_SUB, GridSpec, NeighbourGrid
 from .particles import STATE_FIELDS, Particles, copy_into, fluid_arrays_of, permute_into
@@ -115,6 +116,7 @@ def max_displacement(s: ti.template()):
     last sort); one atomic per block of particles."""
     s.displacement2[None] = 0.0
     ps = s.ps
+    ti.loop_config(block_dim=s.blocks.tasks)
     for b in range((ps.n + DISPLACEMENT_BLOCK - 1) // DISPLACEMENT_BLOCK):
         m = 0.0
         for i in range(b * DISPLACEMENT_BLOCK, ti.min((b + 1) * DISPLACEMENT_BLOCK, ps.n)):
@@ -131,11 +133,12 @@ class Solver:
     >>> while solver.step_count < n: solver.step()
 
     ``particles`` replaces the scene's initial particles (``scene.build_particles``) by a given
-    set, e.g. a test's few particles next to a wall.
+    set, e.g. a test's few particles next to a wall. ``blocks``: how the particle loops run
+    (default ``backend.loop_blocks()``); any choice gives the same results, bit for bit.
     """
 
     def __init__(self, scene: Scene, use_graphs: bool = True, skin: float = NEIGHBOUR_SKIN,
-                 particles: SceneParticles | None = None):
+                 particles: SceneParticles | None = None, blocks: Blocks | None = None):
         self.scene = scene
         self.dim = scene.dim                  # a compile-time constant of every kernel
         self.periodic = scene.dim == 3 and scene.tank.periodic_z
@@ -153,6 +156,7 @@ class Solver:
         self.sensor_layout = build_sensors(scene)
         self.n_sensors = len(self.sensor_layout.names)
         self.skin = skin * self.prm.h
+        self.blocks = blocks or loop_blocks()    # how the particle loops run (backend.loop_blocks)
         vec = ti.types.vector(self.dim, self.real)
         # what the scene models, fixed when the kernels compile: options that are off cost nothing
         num = scene.numerics
@@ -167,11 +171,11 @@ class Solver:
         self.SensorAcc = ti.types.struct(sum_w=self.real, sum_pw=self.real, inv_h2=self.real)
 
         fb = ti.FieldsBuilder()
-        self.ps = Particles(self.n, self.dim, self.real, fb)      # the state, in cell order
-        self.spare = Particles(self.n, self.dim, self.real, fb)   # the sort's target
-        self.good = Particles(self.n, self.dim, self.real, fb)    # the state at the last good check
+        self.ps = Particles(self.n, self.dim, self.real, fb, self.blocks)      # the state, in cell order
+        self.spare = Particles(self.n, self.dim, self.real, fb, self.blocks)   # the sort's target
+        self.good = Particles(self.n, self.dim, self.real, fb, self.blocks)    # the state at the last good check
         spec = GridSpec.for_domain(build_domain(scene), scene.derived().support + self.skin, STENCIL_SUB)
-        self.grid = NeighbourGrid(spec, self.n, self.ps.x, self.ps.kind, fb, self.real)
+        self.grid = NeighbourGrid(spec, self.n, self.ps.x, self.ps.kind, fb, self.real, self.blocks)
         self.dv = ti.Vector.field(self.dim, self.real)
         self.drho, self.rho_tmp = ti.field(self.real), ti.field(self.real)
         for f in (self.dv, self.drho, self.rho_tmp):

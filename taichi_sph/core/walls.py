@@ -64,11 +64,14 @@ def mark_wet_walls(s: ti.template()):
     (p_w = 0), set here once, and it is not looked at again until the next sort (the tall walls
     above the flow, most of the walls of a 3D tank, cost nothing a step)."""
     ps = s.ps
-    for i in range(ps.n):
-        if ps.kind[i] == WALL:
-            s.wet[i] = s.grid.near_fluid(ps.x[i])
-            if not s.wet[i]:
-                set_wall_state(s, i, 0.0)
+    B = ti.static(s.blocks.stream)
+    ti.loop_config(block_dim=s.blocks.tasks)
+    for b in range((ps.n + B - 1) // B):
+        for i in range(b * B, ti.min(b * B + B, ps.n)):
+            if ps.kind[i] == WALL:
+                s.wet[i] = s.grid.near_fluid(ps.x[i])
+                if not s.wet[i]:
+                    set_wall_state(s, i, 0.0)
 
 
 def wet_walls(s) -> None:
@@ -82,16 +85,24 @@ def extrapolate_wall_pressure(s: ti.template()):
     """p_w = sum_f (p_f + rho_f g . (x_w - x_f)) W_wf / sum_f W_wf, eq. (7), at every wet wall
     particle (``s.wet_list``; the dry ones hold 0 since the sort); 0 with no fluid in the
     support; rho_w from the inverse of eq. (4), m_w = rho_w V."""
+    n = s.n_wet[None]
+    B = ti.static(s.blocks.pairs)
+    ti.loop_config(block_dim=s.blocks.tasks)
+    for b in range((n + B - 1) // B):
+        for t in range(b * B, ti.min(b * B + B, n)):
+            _extrapolate_one(s, s.wet_list[t])
+
+
+@ti.func
+def _extrapolate_one(s: ti.template(), i):
     ps = s.ps
-    for t in range(s.n_wet[None]):
-        i = s.wet_list[t]
-        k = s.k[None]
-        a = s.WallAcc(sum_w=0.0, sum_pw=0.0, sum_vw=0.0)
-        s.grid.for_each_neighbour(ps.x[i], _wall_pair, s, a)
-        pw = 0.0
-        if a.sum_w > 0.0:
-            pw = a.sum_pw / a.sum_w
-            if ti.static(s.wall_support):
-                pw *= wetted_weight(a.sum_vw, ps.w_ref[i], k.wall_support_min)
-            pw = ti.max(pw, k.wall_p_min)
-        set_wall_state(s, i, pw)
+    k = s.k[None]
+    a = s.WallAcc(sum_w=0.0, sum_pw=0.0, sum_vw=0.0)
+    s.grid.for_each_neighbour(ps.x[i], _wall_pair, s, a)
+    pw = 0.0
+    if a.sum_w > 0.0:
+        pw = a.sum_pw / a.sum_w
+        if ti.static(s.wall_support):
+            pw *= wetted_weight(a.sum_vw, ps.w_ref[i], k.wall_support_min)
+        pw = ti.max(pw, k.wall_p_min)
+    set_wall_state(s, i, pw)
