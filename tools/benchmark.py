@@ -3,6 +3,7 @@
     python tools/benchmark.py [--config configs/lobovsky_03.toml] [--arch cpu|cuda|vulkan|metal|gpu]
                               [--steps N] [--set KEY=VALUE ...] [--threads N] [--json FILE]
                               [--from-run RUN.h5 --at SECONDS] [--skin S] [--no-graphs]
+                              [--blocks STREAM/PAIRS]
     python tools/benchmark.py --scaling 1 2 4     # dx, dx/2, dx/4: 4x and 16x the particles
 
 From rest the particles barely move, so the neighbour grid is hardly ever re-sorted; a
@@ -93,7 +94,7 @@ def _as_graph(solver, fn):
 
 def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None,
               from_run: Path | None = None, at: float = 0.0, skin: float | None = None,
-              graphs: bool = True) -> dict:
+              graphs: bool = True, blocks: str | None = None) -> dict:
     from taichi_sph.core import backend
     from taichi_sph.config import load_scene
 
@@ -103,7 +104,13 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
     from taichi_sph.core.solver import NEIGHBOUR_SKIN, Solver
 
     skin = NEIGHBOUR_SKIN if skin is None else skin
-    solver = Solver(scene, use_graphs=graphs, skin=skin)
+    from taichi_sph.core.backend import Blocks, loop_blocks
+    if blocks:                                 # "STREAM/PAIRS": particles a block, one block a task
+        stream, pairs = (int(v) for v in blocks.split("/"))
+        chosen = Blocks(stream, pairs, loop_blocks().tasks)
+    else:
+        chosen = loop_blocks()
+    solver = Solver(scene, use_graphs=graphs, skin=skin, blocks=chosen)
     start_time = load_frame(solver, from_run, at) if from_run else 0.0
     solver.start()
     for k in range(5):                         # compiles every kernel of a step
@@ -161,6 +168,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         "precision": scene.numerics.precision, "n_fluid": solver.n_fluid, "n_wall": solver.n_wall,
         "mean_neighbours": neigh, "steps": steps, "wall_s": wall, "compile_s": compile_s,
         "start_time_s": start_time, "skin_h": skin, "graphs": solver.use_graphs, "sorts": sorts,
+        "blocks": {"stream": solver.blocks.stream, "pairs": solver.blocks.pairs},
         "step_ms": step_s * 1e3, "mean_step_ms": wall / steps * 1e3,
         "chunk_step_ms": [c * 1e3 for c in chunk_s], "sort_ms": per_sort * 1e3,
         "cpu_s": cpu, "cpu_ms_per_step": cpu / steps * 1e3,
@@ -189,7 +197,8 @@ def report(r: dict) -> str:
         f"{min(r['chunk_step_ms']):.2f}-{max(r['chunk_step_ms']):.2f}; mean {r['mean_step_ms']:.2f}); "
         f"compile + set-up {r['compile_s']:.1f} s",
         f"neighbour grid re-sorted {r['sorts']} times (skin {r['skin_h']:g} h); "
-        f"compute graphs {'on' if r['graphs'] else 'off'}",
+        f"compute graphs {'on' if r['graphs'] else 'off'}; particle blocks {r['blocks']['stream']} (cheap loops) / "
+        f"{r['blocks']['pairs']} (neighbour sums)",
         f"CPU time {r['cpu_s']:.2f} s ({r['cpu_ms_per_step']:.2f} ms/step over all threads): "
         f"{r['fluid_particle_steps_per_cpu_s'] / 1e6:.2f} M fluid-particle-steps per CPU second"
         + (f", i.e. {r['fluid_particle_steps_per_cpu_s'] * r['threads'] / 1e6:.2f} M/s on {r['threads']} "
@@ -220,6 +229,8 @@ def main(argv=None) -> int:
     p.add_argument("--at", type=float, default=0.0, help="time of that frame, s")
     p.add_argument("--skin", type=float, default=None, help="neighbour-grid skin, x h (0: sort every step)")
     p.add_argument("--no-graphs", action="store_true", help="launch kernels one by one")
+    p.add_argument("--blocks", metavar="STREAM/PAIRS", help="particles a block in the cheap loops and in the "
+                   "neighbour sums (default backend.loop_blocks(): 2048/512 on the CPU, 1/1 on a GPU)")
     p.add_argument("--scaling", type=float, nargs="*", metavar="REFINE",
                    help="run at dx / REFINE for each value, each in its own process")
     a = p.parse_args(argv)
@@ -247,7 +258,7 @@ def main(argv=None) -> int:
             a.json.write_text(json.dumps(rows, indent=2))
         return 0
     r = benchmark(a.config, a.arch, a.steps, a.overrides, threads, a.from_run, a.at, a.skin,
-                  not a.no_graphs)
+                  not a.no_graphs, a.blocks)
     if a.json:
         text = json.dumps(r, indent=2)
         if str(a.json) == "/dev/stdout":
