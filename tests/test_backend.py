@@ -90,7 +90,8 @@ def test_cpu_loops_are_shared_out_in_tasks_not_in_one_share_per_thread(ti_cpu):
     cfg = ti.lang.impl.current_cfg()
     assert cfg.make_cpu_multithreading_loop is backend.CPU_SHARES_PER_THREAD is False
     assert cfg.default_cpu_block_dim == backend.CPU_TASK_ITEMS != 32
-    assert backend.loop_blocks() == backend.Blocks(backend.STREAM_BLOCK, backend.PAIR_BLOCK, 1)
+    from taichi_sph.core import loops
+    assert loops.loop_blocks() == loops.Blocks(loops.STREAM_BLOCK, loops.PAIR_BLOCK, 1)
 
 
 def test_session_backend_computes_what_numpy_does_in_single_precision(ti_cpu):

@@ -20,7 +20,7 @@ def _by_id(solver, array) -> np.ndarray:
 def test_graphs_replay_the_direct_launches_bit_for_bit_whatever_the_blocks(ti_cpu, configs_dir):
     """The graphs against direct launches, and the particle loops in the default blocks against
     ragged ones (7 and 3 particles, so every loop ends inside a block): the same results."""
-    from taichi_sph.core.backend import Blocks, loop_blocks
+    from taichi_sph.core.loops import Blocks, loop_blocks
     from taichi_sph.core.solver import Solver
     scene = _scene(configs_dir)
     odd = Blocks(stream=7, pairs=3, tasks=1)

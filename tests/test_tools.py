@@ -34,7 +34,7 @@ def test_benchmark_reports_every_figure_from_a_frame_in_motion(small_run):
     assert r["start_time_s"] == pytest.approx(0.04, abs=0.011)
     assert r["n_fluid"] > 0 and r["n_wall"] > 0 and r["mean_neighbours"] > 15
     assert r["stable"] and r["graphs"] and r["threads"] == 2
-    assert r["blocks"] == {"stream": 2048, "pairs": 512}           # backend.loop_blocks on the CPU
+    assert r["blocks"] == {"stream": 2048, "pairs": 512}           # loops.loop_blocks on the CPU
     assert r["steps"] == 20 and len(r["chunk_step_ms"]) == 5
     assert sum(r["kernel_share"].values()) == pytest.approx(1.0)
     assert set(r["kernel_share"]) >= {"neighbour grid", "wall extrapolation", "rates", "integrator",

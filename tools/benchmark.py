@@ -104,7 +104,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
     from taichi_sph.core.solver import NEIGHBOUR_SKIN, Solver
 
     skin = NEIGHBOUR_SKIN if skin is None else skin
-    from taichi_sph.core.backend import Blocks, loop_blocks
+    from taichi_sph.core.loops import Blocks, loop_blocks
     if blocks:                                 # "STREAM/PAIRS": particles a block, one block a task
         stream, pairs = (int(v) for v in blocks.split("/"))
         chosen = Blocks(stream, pairs, loop_blocks().tasks)
@@ -230,7 +230,7 @@ def main(argv=None) -> int:
     p.add_argument("--skin", type=float, default=None, help="neighbour-grid skin, x h (0: sort every step)")
     p.add_argument("--no-graphs", action="store_true", help="launch kernels one by one")
     p.add_argument("--blocks", metavar="STREAM/PAIRS", help="particles a block in the cheap loops and in the "
-                   "neighbour sums (default backend.loop_blocks(): 2048/512 on the CPU, 1/1 on a GPU)")
+                   "neighbour sums (default loops.loop_blocks(): 2048/512 on the CPU, 1/1 on a GPU)")
     p.add_argument("--scaling", type=float, nargs="*", metavar="REFINE",
                    help="run at dx / REFINE for each value, each in its own process")
     a = p.parse_args(argv)

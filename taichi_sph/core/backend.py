@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import NamedTuple
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # no network access from `import taichi`
 
@@ -22,32 +21,10 @@ FAST_MATH = False
 # cuts every loop into one contiguous share per thread, each at least 512 items: a thread that
 # starts late (woken late, or slowed by the host) leaves its share undone while the other waits,
 # and a loop of fewer than 1024 items (the wet walls) runs on one thread. Turned off, the threads
-# take tasks of CPU_TASK_ITEMS iterations until none are left. The particle loops go further
-# (``loop_blocks``): each iteration is a block of particles done by a serial inner loop, one block a
-# task, so that constants and field addresses are loaded once a block, as in Taichi's shares, not
-# once a particle: STREAM_BLOCK particles in the cheap loops (the sort, the leapfrog), PAIR_BLOCK
-# in the neighbour sums. Chosen from paired A/Bs of lobovsky_03 in motion on the 2-core machine
-# (2026-12-19, renders/benchmark/REPORT.md): a step with Taichi's shares took 1.06-1.21 times as
-# long as with these blocks (medians at three moments of the flow), with blocks of 256 / 32 0.96-1.02.
+# take tasks of CPU_TASK_ITEMS iterations until none are left; the particle loops take one block
+# of particles a task (``loops.py``).
 CPU_SHARES_PER_THREAD = False
 CPU_TASK_ITEMS = 64
-STREAM_BLOCK = 2048
-PAIR_BLOCK = 512
-
-
-class Blocks(NamedTuple):
-    """How a per-particle loop runs on the running backend (``loop_blocks``)::
-
-        B = ti.static(s.blocks.pairs)              # or .stream
-        ti.loop_config(block_dim=s.blocks.tasks)
-        for b in range((n + B - 1) // B):
-            for i in range(b * B, ti.min(b * B + B, n)): ...
-    """
-    stream: int                 # particles a block in a cheap loop
-    pairs: int                  # particles a block in a neighbour sum
-    tasks: int | None           # ti.loop_config(block_dim=...) of the loop over blocks
-
-
 _started: dict | None = None
 
 
@@ -102,16 +79,6 @@ def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
                 "threads": threads or os.cpu_count(), "taichi_version": ti.__version__,
                 "is_cpu": actual in (ti.x64, ti.arm64)}
     return _started
-
-
-def loop_blocks() -> Blocks:
-    """The particle loops' blocks on the running backend: on the CPU, blocks of STREAM_BLOCK or
-    PAIR_BLOCK particles, one block a task; on a GPU one particle a block (a thread each) and the
-    backend's own thread blocks."""
-    import taichi as ti
-    if ti.lang.impl.current_cfg().arch in (ti.x64, ti.arm64):
-        return Blocks(stream=STREAM_BLOCK, pairs=PAIR_BLOCK, tasks=1)
-    return Blocks(stream=1, pairs=1, tasks=None)
 
 
 def default_arch() -> str:

@@ -32,7 +32,7 @@ import taichi as ti
 
 from ..physics import FLUID, GONE, WALL  # noqa: F401  (the kinds, for the grid's users)
 from ..scene import Domain
-from .backend import Blocks, loop_blocks
+from .loops import Blocks, for_each_particle, loop_blocks
 
 # Grid cells per kernel support radius: cells of about h and a 7-cell stencil row, which halves
 # the rates kernel against rows of 3 cells of 3h (fewer candidates outside the support) for a
@@ -108,7 +108,7 @@ class NeighbourGrid:
         self.ny = spec.shape[1]
         self.nz = spec.shape[2] if self.dim == 3 else 1
         self.periodic = spec.period_z > 0
-        self.blocks = blocks or loop_blocks()    # how the particle loops run (backend.loop_blocks)
+        self.blocks = blocks or loop_blocks()    # how the particle loops run (loops.py)
         nc = spec.ncells
         self.count = ti.field(ti.i32)
         self.start = ti.field(ti.i32)
@@ -160,11 +160,7 @@ class NeighbourGrid:
     def count_cells(self):
         """Cell of every particle and its slot in the cell; ``count`` must start at zero (the
         scan leaves it so)."""
-        B = ti.static(self.blocks.stream)
-        ti.loop_config(block_dim=self.blocks.tasks)
-        for b in range((self.n + B - 1) // B):
-            for i in range(b * B, ti.min(b * B + B, self.n)):
-                self._bin(i)
+        for_each_particle(self.n, self.blocks.stream, self.blocks.tasks, NeighbourGrid._bin, self)
 
     @ti.func
     def _bin(self, i):
@@ -223,23 +219,23 @@ class NeighbourGrid:
         previous relative order whatever order the atomic counts came in, so the sort is
         deterministic on every backend (the parked bucket is left unsorted; its particles take
         part in nothing)."""
-        B = ti.static(self.blocks.stream)
-        ti.loop_config(block_dim=self.blocks.tasks)
-        for b in range((self.n + B - 1) // B):
-            for i in range(b * B, ti.min(b * B + B, self.n)):
-                self.order[self.start[self.cell_of[i]] + self.rank[i]] = i
-        ti.loop_config(block_dim=self.blocks.tasks)
-        for b in range((self.ncells + B - 1) // B):
-            for c in range(b * B, ti.min(b * B + B, self.ncells)):
-                self._sort_cell(self.start[c], self.start[c + 1])
-        ti.loop_config(block_dim=self.blocks.tasks)
-        for b in range((self.n + B - 1) // B):
-            for k in range(b * B, ti.min(b * B + B, self.n)):
-                self.dest[self.order[k]] = k
+        B, T = ti.static(self.blocks.stream, self.blocks.tasks)
+        for_each_particle(self.n, B, T, NeighbourGrid._place_one, self)
+        for_each_particle(self.ncells, B, T, NeighbourGrid._sort_cell, self)
+        for_each_particle(self.n, B, T, NeighbourGrid._dest_one, self)
 
     @ti.func
-    def _sort_cell(self, lo, hi):
-        """Insertion sort of order[lo:hi] (one cell: a few particles) by previous index."""
+    def _place_one(self, i):
+        self.order[self.start[self.cell_of[i]] + self.rank[i]] = i
+
+    @ti.func
+    def _dest_one(self, k):
+        self.dest[self.order[k]] = k
+
+    @ti.func
+    def _sort_cell(self, c):
+        """Insertion sort of cell c's stretch of order (a few particles) by previous index."""
+        lo, hi = self.start[c], self.start[c + 1]
         for k in range(lo + 1, hi):
             v = self.order[k]
             m = k - 1
@@ -264,26 +260,24 @@ class NeighbourGrid:
         nothing for the empty cells (a tall tank's grid holds 40 times more cells than fluid
         particles), and nothing to clear: a cell stamped by an earlier sort reads as dry."""
         self.wet_stamp[None] += 1
-        B = ti.static(self.blocks.stream)
-        ti.loop_config(block_dim=self.blocks.tasks)
-        for b in range((self.n + B - 1) // B):
-            for i in range(b * B, ti.min(b * B + B, self.n)):
-                if self.kind[i] == FLUID:
-                    self._stamp_box(self.cell_xyz(self.pos[i]), self.wet_stamp[None])
+        for_each_particle(self.n, self.blocks.stream, self.blocks.tasks, NeighbourGrid._stamp_box, self)
 
     @ti.func
-    def _stamp_box(self, c, stamp):
-        """wet_cell = stamp in the (2 sub + 1)^d cells around cell c."""
+    def _stamp_box(self, i):
+        """wet_cell = this sort's stamp in the (2 sub + 1)^d cells around particle i's, if it is fluid."""
         S = ti.static(self.sub)
-        if ti.static(self.dim == 2):
-            for dy in range(-S, S + 1):
-                for dx in range(-S, S + 1):
-                    self._stamp(c + ti.Vector([dx, dy]), stamp)
-        else:
-            for dz in range(-S, S + 1):
+        c = self.cell_xyz(self.pos[i])
+        stamp = self.wet_stamp[None]
+        if self.kind[i] == FLUID:
+            if ti.static(self.dim == 2):
                 for dy in range(-S, S + 1):
                     for dx in range(-S, S + 1):
-                        self._stamp(c + ti.Vector([dx, dy, dz]), stamp)
+                        self._stamp(c + ti.Vector([dx, dy]), stamp)
+            else:
+                for dz in range(-S, S + 1):
+                    for dy in range(-S, S + 1):
+                        for dx in range(-S, S + 1):
+                            self._stamp(c + ti.Vector([dx, dy, dz]), stamp)
 
     @ti.func
     def _stamp(self, c, stamp):

@@ -28,8 +28,9 @@ def leapfrog_step(s: ti.template()):
     ps = s.ps
     s.displacement2[None] = 0.0
     n = s.n_fluid_listed[None]
-    B = ti.static(s.blocks.stream)
-    ti.loop_config(block_dim=s.blocks.tasks)
+    B = ti.static(s.blocks.stream)                    # loops.for_each_particle, with the move's maximum
+    if ti.static(s.blocks.tasks > 0):                 # over a block
+        ti.loop_config(block_dim=s.blocks.tasks)
     for b in range((n + B - 1) // B):
         moved2 = 0.0
         for t in range(b * B, ti.min(b * B + B, n)):

@@ -10,7 +10,7 @@ import numpy as np
 import taichi as ti
 
 from ..physics import FLUID
-from .backend import Blocks, loop_blocks
+from .loops import Blocks, for_each_particle, loop_blocks
 
 VECTORS = ("x", "v", "v_half")            # position, velocity v^n, v^(n-1/2)
 SCALARS = ("rho", "rho_half", "p", "mass", "w_ref")  # density rho^n, rho^(n-1/2), pressure, mass, and
@@ -30,7 +30,7 @@ class Particles:
 
     def __init__(self, n: int, dim: int, real, fb: ti.FieldsBuilder, blocks: Blocks | None = None):
         self.n, self.dim, self.real = n, dim, real
-        self.blocks = blocks or loop_blocks()    # how the copies run (backend.loop_blocks)
+        self.blocks = blocks or loop_blocks()    # how the copies run (loops.py)
         for name in VECTORS + ("x_ref",):
             setattr(self, name, ti.Vector.field(dim, real))
         for name in SCALARS + DERIVED:
@@ -55,40 +55,34 @@ class Particles:
 def permute_into(src: ti.template(), dest: ti.template(), dst: ti.template()):
     """dst = src in the order ``dest`` (dst[dest[i]] = src[i]), with dst.x_ref = the positions:
     dst is freshly sorted."""
-    B = ti.static(src.blocks.stream)
-    ti.loop_config(block_dim=src.blocks.tasks)
-    for b in range((src.n + B - 1) // B):
-        for i in range(b * B, ti.min(b * B + B, src.n)):
-            _move(src, i, dst, dest[i])
-            dst.x_ref[dest[i]] = src.x[i]
+    for_each_particle(src.n, src.blocks.stream, src.blocks.tasks, _permute_one, (src, dest, dst))
 
 
 @ti.kernel
 def copy_into(src: ti.template(), dst: ti.template()):
     """dst = src, every field."""
-    B = ti.static(src.blocks.stream)
-    ti.loop_config(block_dim=src.blocks.tasks)
-    for b in range((src.n + B - 1) // B):
-        for i in range(b * B, ti.min(b * B + B, src.n)):
-            _move(src, i, dst, i)
-            dst.x_ref[i] = src.x_ref[i]
+    for_each_particle(src.n, src.blocks.stream, src.blocks.tasks, _copy_one, (src, dst))
+
+
+@ti.func
+def _permute_one(ctx: ti.template(), i):
+    src, dest, dst = ti.static(ctx)
+    _move(src, i, dst, dest[i])
+    dst.x_ref[dest[i]] = src.x[i]
+
+
+@ti.func
+def _copy_one(ctx: ti.template(), i):
+    src, dst = ti.static(ctx)
+    _move(src, i, dst, i)
+    dst.x_ref[i] = src.x_ref[i]
 
 
 @ti.func
 def _move(src: ti.template(), i, dst: ti.template(), d):
     """dst[d] = src[i], every field but x_ref."""
-    dst.x[d] = src.x[i]
-    dst.v[d] = src.v[i]
-    dst.v_half[d] = src.v_half[i]
-    dst.rho[d] = src.rho[i]
-    dst.rho_half[d] = src.rho_half[i]
-    dst.p[d] = src.p[i]
-    dst.mass[d] = src.mass[i]
-    dst.w_ref[d] = src.w_ref[i]
-    dst.vol[d] = src.vol[i]
-    dst.p_rho2[d] = src.p_rho2[i]
-    dst.kind[d] = src.kind[i]
-    dst.pid[d] = src.pid[i]
+    for name in ti.static(STATE_FIELDS + DERIVED):
+        ti.static(getattr(dst, name))[d] = ti.static(getattr(src, name))[i]
 
 
 FRAME_ARRAYS = (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("density", "rho"),

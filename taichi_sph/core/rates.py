@@ -8,6 +8,7 @@ one neighbour loop (:meth:`taichi_sph.core.grid.NeighbourGrid.for_each_neighbour
 import taichi as ti
 
 from ..physics import FLUID
+from .loops import for_each_particle
 from .terms import (artificial_viscosity, continuity_term, density_diffusion_term, hydrostatic_density_difference,
                     kernel_grad_factor, kernel_w_tab, momentum_term, pair_factors, shepard_terms, tait_pressure)
 
@@ -52,17 +53,14 @@ def _rates_pair(s: ti.template(), j, x_ij, r2, a: ti.template()):
 @ti.kernel
 def fluid_rates(s: ti.template()):
     """Dv/Dt (eq. 3 with gravity and eq. 5) and Drho/Dt (eq. 2) of every fluid particle (``s.fluid_list``)."""
-    n = s.n_fluid_listed[None]
-    B = ti.static(s.blocks.pairs)
-    ti.loop_config(block_dim=s.blocks.tasks)
-    for b in range((n + B - 1) // B):
-        for t in range(b * B, ti.min(b * B + B, n)):
-            _fluid_rates_one(s, s.fluid_list[t])
+    for_each_particle(s.n_fluid_listed[None], s.blocks.pairs, s.blocks.tasks, _fluid_rates_one, s)
 
 
 @ti.func
-def _fluid_rates_one(s: ti.template(), i):
+def _fluid_rates_one(s: ti.template(), t):
+    """Eqs. (2), (3) and (5) at the fluid particle listed t-th."""
     ps = s.ps
+    i = s.fluid_list[t]
     a = s.RatesAcc(vi=ps.v[i], rhoi=ps.rho[i], p_rho2_i=ps.p_rho2[i],
                    dv=gravity_vector(s, s.k[None].gravity), div=0.0, diffusion=0.0)
     s.grid.for_each_neighbour(ps.x[i], _rates_pair, s, a)
@@ -86,16 +84,15 @@ def _shepard_pair(s: ti.template(), j, x_ij, r2, a: ti.template()):
 def shepard_density(s: ti.template()):
     """rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid and wall particles, j = i
     included, eq. (6); into ``s.rho_tmp``."""
-    ps = s.ps
-    n = s.n_fluid_listed[None]
-    B = ti.static(s.blocks.pairs)
-    ti.loop_config(block_dim=s.blocks.tasks)
-    for b in range((n + B - 1) // B):
-        for t in range(b * B, ti.min(b * B + B, n)):
-            i = s.fluid_list[t]
-            a = s.ShepardAcc(num=0.0, den=0.0)
-            s.grid.for_each_neighbour(ps.x[i], _shepard_pair, s, a)
-            s.rho_tmp[i] = a.num / a.den
+    for_each_particle(s.n_fluid_listed[None], s.blocks.pairs, s.blocks.tasks, _shepard_one, s)
+
+
+@ti.func
+def _shepard_one(s: ti.template(), t):
+    i = s.fluid_list[t]
+    a = s.ShepardAcc(num=0.0, den=0.0)
+    s.grid.for_each_neighbour(s.ps.x[i], _shepard_pair, s, a)
+    s.rho_tmp[i] = a.num / a.den
 
 
 @ti.kernel

@@ -15,7 +15,7 @@ solver as a compile-time argument and read the constants from one named bundle
 The loops over the fluid (the rates, Shepard, the leapfrog) and over the wet walls (eq. (7)) run
 over two index lists made after each sort, in cell order (``build_work_lists``), not over every
 particle with a test of its kind. The particle loops of the step and of the sort run in blocks, one block a
-task, that the CPU threads take until none are left (``backend.loop_blocks``), not as Taichi
+task, that the CPU threads take until none are left (``loops.py``), not as Taichi
 1.7.4's one fixed share per thread: a thread that starts late or is slowed by the machine does
 fewer blocks and the other more. A particle's sums are the same whichever thread makes them, so
 the results are bit-for-bit the same for any blocks and any schedule (tests/test_neighbours.py).
@@ -40,9 +40,9 @@ from ..physics import FLUID, GONE, WALL, kernel_table_np
 from ..scene import (Particles as SceneParticles, build_domain, build_particles, build_sensors, gate_travel,
                      wall_reference_support)
 from . import integrator, rates, sensors, walls
-from .backend import Blocks, loop_blocks
 from .constants import DENSITY_DIFFUSION, Constants
 from .grid import DISPLACEMENT_BLOCK, STENCIL_SUB, GridSpec, NeighbourGrid
+from .loops import Blocks, loop_blocks
 from .particles import STATE_FIELDS, Particles, copy_into, fluid_arrays_of, permute_into
 from .replay import Launcher
 
@@ -116,7 +116,8 @@ def max_displacement(s: ti.template()):
     last sort); one atomic per block of particles."""
     s.displacement2[None] = 0.0
     ps = s.ps
-    ti.loop_config(block_dim=s.blocks.tasks)
+    if ti.static(s.blocks.tasks > 0):
+        ti.loop_config(block_dim=s.blocks.tasks)
     for b in range((ps.n + DISPLACEMENT_BLOCK - 1) // DISPLACEMENT_BLOCK):
         m = 0.0
         for i in range(b * DISPLACEMENT_BLOCK, ti.min((b + 1) * DISPLACEMENT_BLOCK, ps.n)):
@@ -134,7 +135,7 @@ class Solver:
 
     ``particles`` replaces the scene's initial particles (``scene.build_particles``) by a given
     set, e.g. a test's few particles next to a wall. ``blocks``: how the particle loops run
-    (default ``backend.loop_blocks()``); any choice gives the same results, bit for bit.
+    (default ``loops.loop_blocks()``); any choice gives the same results, bit for bit.
     """
 
     def __init__(self, scene: Scene, use_graphs: bool = True, skin: float = NEIGHBOUR_SKIN,
@@ -156,7 +157,7 @@ class Solver:
         self.sensor_layout = build_sensors(scene)
         self.n_sensors = len(self.sensor_layout.names)
         self.skin = skin * self.prm.h
-        self.blocks = blocks or loop_blocks()    # how the particle loops run (backend.loop_blocks)
+        self.blocks = blocks or loop_blocks()    # how the particle loops run (loops.py)
         vec = ti.types.vector(self.dim, self.real)
         # what the scene models, fixed when the kernels compile: options that are off cost nothing
         num = scene.numerics

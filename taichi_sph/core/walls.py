@@ -16,6 +16,7 @@ Options, none in the paper (so all off by default):
 import taichi as ti
 
 from ..physics import FLUID, WALL
+from .loops import for_each_particle
 from .terms import kernel_w_tab, pair_factors, tait_density, wall_pressure_term
 
 
@@ -63,15 +64,16 @@ def mark_wet_walls(s: ti.template()):
     skin, so a wall particle not marked has no fluid in its support: its eq. (7) is the empty sum
     (p_w = 0), set here once, and it is not looked at again until the next sort (the tall walls
     above the flow, most of the walls of a 3D tank, cost nothing a step)."""
+    for_each_particle(s.ps.n, s.blocks.stream, s.blocks.tasks, _mark_wet, s)
+
+
+@ti.func
+def _mark_wet(s: ti.template(), i):
     ps = s.ps
-    B = ti.static(s.blocks.stream)
-    ti.loop_config(block_dim=s.blocks.tasks)
-    for b in range((ps.n + B - 1) // B):
-        for i in range(b * B, ti.min(b * B + B, ps.n)):
-            if ps.kind[i] == WALL:
-                s.wet[i] = s.grid.near_fluid(ps.x[i])
-                if not s.wet[i]:
-                    set_wall_state(s, i, 0.0)
+    if ps.kind[i] == WALL:
+        s.wet[i] = s.grid.near_fluid(ps.x[i])
+        if not s.wet[i]:
+            set_wall_state(s, i, 0.0)
 
 
 def wet_walls(s) -> None:
@@ -85,17 +87,14 @@ def extrapolate_wall_pressure(s: ti.template()):
     """p_w = sum_f (p_f + rho_f g . (x_w - x_f)) W_wf / sum_f W_wf, eq. (7), at every wet wall
     particle (``s.wet_list``; the dry ones hold 0 since the sort); 0 with no fluid in the
     support; rho_w from the inverse of eq. (4), m_w = rho_w V."""
-    n = s.n_wet[None]
-    B = ti.static(s.blocks.pairs)
-    ti.loop_config(block_dim=s.blocks.tasks)
-    for b in range((n + B - 1) // B):
-        for t in range(b * B, ti.min(b * B + B, n)):
-            _extrapolate_one(s, s.wet_list[t])
+    for_each_particle(s.n_wet[None], s.blocks.pairs, s.blocks.tasks, _extrapolate_one, s)
 
 
 @ti.func
-def _extrapolate_one(s: ti.template(), i):
+def _extrapolate_one(s: ti.template(), t):
+    """Eq. (7) at the wet wall particle listed t-th."""
     ps = s.ps
+    i = s.wet_list[t]
     k = s.k[None]
     a = s.WallAcc(sum_w=0.0, sum_pw=0.0, sum_vw=0.0)
     s.grid.for_each_neighbour(ps.x[i], _wall_pair, s, a)
