@@ -92,9 +92,20 @@ def _as_graph(solver, fn):
     return solver.launch.record(fn).run if solver.use_graphs else fn
 
 
+def _blocks(text: str) -> tuple[int, int]:
+    """--blocks STREAM/PAIRS: two positive particle counts."""
+    try:
+        stream, pairs = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give two particle counts, STREAM/PAIRS, e.g. 2048/512") from None
+    if stream < 1 or pairs < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: the block sizes must be at least 1")
+    return stream, pairs
+
+
 def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None,
               from_run: Path | None = None, at: float = 0.0, skin: float | None = None,
-              graphs: bool = True, blocks: str | None = None) -> dict:
+              graphs: bool = True, blocks: tuple[int, int] | None = None) -> dict:
     from taichi_sph.core import backend
     from taichi_sph.config import load_scene
 
@@ -105,11 +116,9 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
 
     skin = NEIGHBOUR_SKIN if skin is None else skin
     from taichi_sph.core.loops import Blocks, loop_blocks
-    if blocks:                                 # "STREAM/PAIRS": particles a block, one block a task
-        stream, pairs = (int(v) for v in blocks.split("/"))
-        chosen = Blocks(stream, pairs, loop_blocks().tasks)
-    else:
-        chosen = loop_blocks()
+    chosen = loop_blocks()
+    if blocks:                                 # (stream, pairs): particles a block, one block a task
+        chosen = Blocks(*blocks, chosen.tasks)
     solver = Solver(scene, use_graphs=graphs, skin=skin, blocks=chosen)
     start_time = load_frame(solver, from_run, at) if from_run else 0.0
     solver.start()
@@ -229,7 +238,7 @@ def main(argv=None) -> int:
     p.add_argument("--at", type=float, default=0.0, help="time of that frame, s")
     p.add_argument("--skin", type=float, default=None, help="neighbour-grid skin, x h (0: sort every step)")
     p.add_argument("--no-graphs", action="store_true", help="launch kernels one by one")
-    p.add_argument("--blocks", metavar="STREAM/PAIRS", help="particles a block in the cheap loops and in the "
+    p.add_argument("--blocks", metavar="STREAM/PAIRS", type=_blocks, help="particles a block in the cheap loops and in the "
                    "neighbour sums (default loops.loop_blocks(): 2048/512 on the CPU, 1/1 on a GPU)")
     p.add_argument("--scaling", type=float, nargs="*", metavar="REFINE",
                    help="run at dx / REFINE for each value, each in its own process")

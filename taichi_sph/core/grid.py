@@ -38,7 +38,6 @@ from .loops import Blocks, for_each_particle, loop_blocks
 # the rates kernel against rows of 3 cells of 3h (fewer candidates outside the support) for a
 # slightly dearer sort; 7 % faster a step (tools/benchmark.py). A compile-time constant.
 STENCIL_SUB = 3
-DISPLACEMENT_BLOCK = 256      # particles per thread-local maximum (one atomic per block)
 NOT_FINITE = 1e30             # displacement reported for a NaN position: forces a sort, which parks it
 
 
@@ -266,9 +265,9 @@ class NeighbourGrid:
     def _stamp_box(self, i):
         """wet_cell = this sort's stamp in the (2 sub + 1)^d cells around particle i's, if it is fluid."""
         S = ti.static(self.sub)
-        c = self.cell_xyz(self.pos[i])
-        stamp = self.wet_stamp[None]
         if self.kind[i] == FLUID:
+            c = self.cell_xyz(self.pos[i])
+            stamp = self.wet_stamp[None]
             if ti.static(self.dim == 2):
                 for dy in range(-S, S + 1):
                     for dx in range(-S, S + 1):

@@ -41,7 +41,7 @@ from ..scene import (Particles as SceneParticles, build_domain, build_particles,
                      wall_reference_support)
 from . import integrator, rates, sensors, walls
 from .constants import DENSITY_DIFFUSION, Constants
-from .grid import DISPLACEMENT_BLOCK, STENCIL_SUB, GridSpec, NeighbourGrid
+from .grid import STENCIL_SUB, GridSpec, NeighbourGrid
 from .loops import Blocks, loop_blocks
 from .particles import STATE_FIELDS, Particles, copy_into, fluid_arrays_of, permute_into
 from .replay import Launcher
@@ -116,11 +116,12 @@ def max_displacement(s: ti.template()):
     last sort); one atomic per block of particles."""
     s.displacement2[None] = 0.0
     ps = s.ps
+    B = ti.static(s.blocks.stream)                 # as the leapfrog's maximum
     if ti.static(s.blocks.tasks > 0):
         ti.loop_config(block_dim=s.blocks.tasks)
-    for b in range((ps.n + DISPLACEMENT_BLOCK - 1) // DISPLACEMENT_BLOCK):
+    for b in range((ps.n + B - 1) // B):
         m = 0.0
-        for i in range(b * DISPLACEMENT_BLOCK, ti.min((b + 1) * DISPLACEMENT_BLOCK, ps.n)):
+        for i in range(b * B, ti.min(b * B + B, ps.n)):
             if ps.kind[i] == FLUID:
                 m = ti.max(m, s.grid.moved2(ps.x[i], ps.x_ref[i]))
         ti.atomic_max(s.displacement2[None], m)
