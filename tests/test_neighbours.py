@@ -22,20 +22,47 @@ def test_graphs_replay_the_direct_launches_bit_for_bit_whatever_the_blocks(ti_cp
     ragged ones (7 and 3 particles, so every loop ends inside a block): the same results."""
     from taichi_sph.core.loops import Blocks, loop_blocks
     from taichi_sph.core.solver import Solver
-    scene = _scene(configs_dir)
+    from taichi_sph.config import loads_scene
+    # a sensor in the column, so that every sample is a new reading
+    text = (configs_dir / "lobovsky_03.toml").read_text() + '\n[[sensors.points]]\nname = "in"\nwall = "left"\nheight = 0.05\n'
+    scene = loads_scene(text, ["numerics.dx=0.02"])
     odd = Blocks(stream=7, pairs=3, tasks=1)
     assert odd != loop_blocks()
     a, b = Solver(scene, use_graphs=True), Solver(scene, use_graphs=False, blocks=odd)
     assert b.grid.blocks == b.ps.blocks == odd and a.blocks == loop_blocks()
-    for k in range(60):
-        a.step(k % 5 == 0 and 0 or -1)
-        b.step(k % 5 == 0 and 0 or -1)
+    for k in range(60):                              # each sample into its own row of the buffer
+        a.step(k // 5 if k % 5 == 0 else -1)
+        b.step(k // 5 if k % 5 == 0 else -1)
     assert a.use_graphs and a._sequences            # the graphs did run
     sa, sb = a.state_numpy(), b.state_numpy()
     for key in sa:
         np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
-    np.testing.assert_array_equal(a.read_sensor_buffer(1), b.read_sensor_buffer(1))
+    rows = a.read_sensor_buffer(12)
+    assert (rows != 0).any(axis=1).all() and (rows[1:] != rows[:-1]).any(axis=1).all()   # each went where asked
+    np.testing.assert_array_equal(rows, b.read_sensor_buffer(12))
     assert a.n_sorts == b.n_sorts
+
+
+def test_a_recorded_sequence_takes_its_named_arguments_anew_on_each_run(ti_cpu):
+    """replay.Var: the sensors' buffer row is an argument of the step's graph."""
+    import taichi as ti
+    from taichi_sph.core.replay import Launcher, Var
+
+    out = ti.field(ti.i32, shape=4)
+
+    @ti.kernel
+    def put(slot: ti.i32, value: ti.i32):
+        out[slot] = value
+
+    launch = Launcher()
+    seq = launch.record(lambda: launch(put, Var("slot", 0), 7))
+    assert out.to_numpy().tolist() == [0, 0, 0, 0]    # recording runs nothing
+    seq.run(slot=2)
+    seq.run()                                         # the recorded value
+    launch(put, Var("slot", 3), 5)                    # a direct launch takes the value
+    assert out.to_numpy().tolist() == [7, 0, 7, 5]
+    with pytest.raises(TypeError, match="no run-time argument row"):
+        seq.run(row=1)
 
 
 def test_a_stale_grid_finds_every_neighbour(ti_cpu, configs_dir):

@@ -158,8 +158,16 @@ class NeighbourGrid:
     @ti.kernel
     def count_cells(self):
         """Cell of every particle and its slot in the cell; ``count`` must start at zero (the
-        scan leaves it so)."""
-        for_each_particle(self.n, self.blocks.stream, self.blocks.tasks, NeighbourGrid._bin, self)
+        scan leaves it so). In the same pass, the cells near fluid take this sort's stamp
+        (``_stamp_box``): the positions are those the sort orders, and one pass over the
+        particles spares a wake-up of the CPU threads."""
+        self.wet_stamp[None] += 1
+        for_each_particle(self.n, self.blocks.stream, self.blocks.tasks, NeighbourGrid._bin_and_stamp, self)
+
+    @ti.func
+    def _bin_and_stamp(self, i):
+        self._bin(i)
+        self._stamp_box(i)
 
     @ti.func
     def _bin(self, i):
@@ -244,23 +252,18 @@ class NeighbourGrid:
             self.order[m + 1] = v
 
     def build(self, launch) -> None:
-        """Count, scan and compute every particle's place in cell order (``dest``)."""
+        """Count (and stamp the cells near fluid), scan and compute every particle's place in
+        cell order (``dest``)."""
         launch(self.count_cells)
         launch(self.exclusive_scan)
         launch(self.place)
 
     # ------------------------------------------------------------------ cells near fluid
-    @ti.kernel
-    def mark_fluid_boxes(self):
-        """After a sort: every cell within ``sub`` cells, along each axis, of a cell holding a
-        fluid particle (at the positions of the sort) takes this sort's stamp in wet_cell.
-
-        The work follows the fluid, not the grid: (2 sub + 1)^d stores per fluid particle and
-        nothing for the empty cells (a tall tank's grid holds 40 times more cells than fluid
-        particles), and nothing to clear: a cell stamped by an earlier sort reads as dry."""
-        self.wet_stamp[None] += 1
-        for_each_particle(self.n, self.blocks.stream, self.blocks.tasks, NeighbourGrid._stamp_box, self)
-
+    # (stamped by count_cells: every cell within ``sub`` cells, along each axis, of a cell
+    # holding a fluid particle at the positions of the sort takes the sort's stamp in wet_cell.
+    # The work follows the fluid, not the grid: (2 sub + 1)^d stores per fluid particle and
+    # nothing for the empty cells (a tall tank's grid holds 40 times more cells than fluid
+    # particles), and nothing to clear: a cell stamped by an earlier sort reads as dry.)
     @ti.func
     def _stamp_box(self, i):
         """wet_cell = this sort's stamp in the (2 sub + 1)^d cells around particle i's, if it is fluid."""
@@ -290,14 +293,11 @@ class NeighbourGrid:
         if inside:
             self.wet_cell[self.cell_id(k)] = stamp
 
-    def mark_near_fluid(self, launch) -> None:
-        """Mark every cell within ``sub`` cells of a cell holding fluid, along each axis: a box
-        around every fluid particle at least R h plus the skin wide (``near_fluid``)."""
-        launch(self.mark_fluid_boxes)
-
     @ti.func
     def near_fluid(self, p) -> ti.i32:
-        """Whether point p's cell is marked by the last :meth:`mark_near_fluid`."""
+        """Whether point p's cell is within ``sub`` cells, along each axis, of a cell that held
+        fluid at the last :meth:`build` (a box around every fluid particle at least R h plus the
+        skin wide)."""
         return self.wet_cell[self.cell_id(self.cell_xyz(p))] == self.wet_stamp[None]
 
     # ------------------------------------------------------------------ the neighbour loop

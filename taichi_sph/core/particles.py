@@ -61,7 +61,7 @@ def permute_into(src: ti.template(), dest: ti.template(), dst: ti.template()):
 @ti.kernel
 def copy_into(src: ti.template(), dst: ti.template()):
     """dst = src, every field."""
-    for_each_particle(src.n, src.blocks.stream, src.blocks.tasks, _copy_one, (src, dst))
+    for_each_particle(src.n, src.blocks.stream, src.blocks.tasks, copy_particle, (src, dst))
 
 
 @ti.func
@@ -72,7 +72,8 @@ def _permute_one(ctx: ti.template(), i):
 
 
 @ti.func
-def _copy_one(ctx: ti.template(), i):
+def copy_particle(ctx: ti.template(), i):
+    """Particle i of ``ctx = (src, dst)``: dst[i] = src[i], every field."""
     src, dst = ti.static(ctx)
     _move(src, i, dst, i)
     dst.x_ref[i] = src.x_ref[i]

@@ -11,11 +11,14 @@ same (tests/test_neighbours.py).
     launch(kernel, solver, 1)              # runs now
     seq = launch.record(lambda: step(launch))
     seq.run()                              # the recorded launches, in order
+    launch(sample, solver, Var("slot", 0)) # a run-time argument given anew on each run:
+    seq = launch.record(...); seq.run(slot=3)
 
 Taichi's own ``GraphBuilder.dispatch`` takes only array and scalar arguments; our kernels take
 the solver as a compile-time (template) argument, so :class:`Sequence` compiles each kernel for
 its template arguments itself and dispatches the compiled kernel with the run-time scalars as
-graph arguments. The values a sequence was recorded with are its arguments on every run.
+graph arguments. The values a sequence was recorded with are its arguments on every run, but for
+those passed as a :class:`Var`, which ``run`` takes by name.
 """
 
 import taichi as ti
@@ -23,9 +26,21 @@ from taichi._lib import core as _ti_core
 from taichi.types.annotations import Template
 
 
+class Var:
+    """A scalar run-time argument of a launch that a recorded sequence takes anew on every run,
+    by ``name`` (``Sequence.run(name=value)``); ``value`` is the one of this launch."""
+
+    def __init__(self, name: str, value):
+        self.name, self.value = name, value
+
+
+def _values(args) -> tuple:
+    return tuple(a.value if isinstance(a, Var) else a for a in args)
+
+
 def direct(kernel, *args) -> None:
     """Launch ``kernel`` now: the launcher of code that is never recorded."""
-    kernel(*args)
+    kernel(*_values(args))
 
 
 class Launcher:
@@ -36,7 +51,7 @@ class Launcher:
 
     def __call__(self, kernel, *args) -> None:
         if self._calls is None:
-            kernel(*args)
+            kernel(*_values(args))
         else:
             self._calls.append((kernel, args))
 
@@ -78,16 +93,24 @@ class Sequence:
             for param, value in zip(params, full):
                 if isinstance(param.annotation, Template) or param.annotation is Template:
                     continue                                      # compiled in
+                name = f"a{len(self._values)}"
+                if isinstance(value, Var):
+                    name, value = value.name, value.value
+                    if name in self._values:
+                        raise ValueError(f"{primal.func.__name__}: the run-time argument {name!r} is given twice")
                 if not isinstance(value, (int, float)):
                     raise TypeError(f"{primal.func.__name__}: a graph takes scalar run-time arguments only, "
                                     f"got {type(value).__name__} for {param.name}")
-                name = f"a{len(self._values)}"
                 symbols.append(ti.graph.Arg(ti.graph.ArgKind.SCALAR, name,
                                             dtype=_scalar_dtype(param.annotation)))
                 self._values[name] = value
-            key = primal.ensure_compiled(*full)
+            key = primal.ensure_compiled(*_values(full))
             builder.dispatch(primal.compiled_kernels[key], symbols)
         self._graph = ti.graph.Graph(builder.compile())
 
-    def run(self) -> None:
-        self._graph.run(self._values)
+    def run(self, **values) -> None:
+        """Replay the launches; ``values`` sets the recorded :class:`Var` arguments by name."""
+        unknown = set(values) - set(self._values)
+        if unknown:
+            raise TypeError(f"no run-time argument {', '.join(sorted(unknown))} in this sequence")
+        self._graph.run({**self._values, **values} if values else self._values)

@@ -13,7 +13,13 @@ compare a smaller sensing face.
 import taichi as ti
 
 from ..physics import FLUID
+from .backend import CPU_TASK_ITEMS
 from .terms import kernel_w, sensor_pressure_term
+
+# On the CPU, up to this many sensors are one task of the thread pool, done by one thread: they
+# are sampled on the calling thread instead, which spares the wake-up of the pool (50-100 us on
+# the 2-core machine, more than the few microseconds of the sums).
+SERIAL_SENSORS = CPU_TASK_ITEMS
 
 
 @ti.func
@@ -28,6 +34,8 @@ def _sensor_pair(s: ti.template(), j, x_sj, r2, a: ti.template()):
 @ti.kernel
 def sample_sensors(s: ti.template(), slot: ti.i32):
     """Every sensor's eq. (14) into row ``slot`` of the device buffer ``s.sensor_buf``."""
+    if ti.static(s.blocks.tasks > 0 and s.n_sensors <= SERIAL_SENSORS):
+        ti.loop_config(serialize=True)
     for m in range(s.n_sensors):
         a = s.SensorAcc(sum_w=0.0, sum_pw=0.0, inv_h2=s.sensor_inv_h2[m])
         s.grid.for_each_within(s.sensor_x[m], s.sensor_support2[m], _sensor_pair, s, a)

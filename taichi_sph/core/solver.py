@@ -25,7 +25,7 @@ than R h / 3, so a stencil still holds every neighbour within R h while no parti
 more than ``skin`` since the last sort. After each step one kernel finds the largest such
 displacement; when it reaches the skin, the next step sorts first. The sums see exactly the
 same neighbours as with a sort every step; only their order differs. ``skin=0`` sorts every
-step. The launches of a step run as two recorded compute graphs (``replay.py``).
+step. The launches of a step run as one recorded compute graph (``replay.py``).
 """
 
 import math
@@ -44,7 +44,7 @@ from .constants import DENSITY_DIFFUSION, Constants
 from .grid import STENCIL_SUB, GridSpec, NeighbourGrid
 from .loops import Blocks, loop_blocks
 from .particles import STATE_FIELDS, Particles, copy_into, fluid_arrays_of, permute_into
-from .replay import Launcher
+from .replay import Launcher, Var
 
 # Verlet skin of the neighbour grid, x h: the grid is re-sorted when a particle has moved this
 # far since the last sort. Larger sorts less often but widens every stencil; 0 sorts every
@@ -265,14 +265,16 @@ class Solver:
 
     # ------------------------------------------------------------------ the pieces of a step
     def sort(self) -> None:
+        """Sort the particles by cell; mark the wet walls (and set the dry ones); the work lists."""
         self.grid.build(self.launch)
         self.launch(permute_into, self.ps, self.grid.dest, self.spare)
-        self.launch(copy_into, self.spare, self.ps)
-        self._after_sort()
+        self.launch(walls.copy_back_and_mark_wet, self)
+        self.launch(build_work_lists, self)
 
     def _after_sort(self) -> None:
-        """What follows the grid's order: the wet walls (the dry ones set) and the work lists."""
-        walls.wet_walls(self)
+        """What follows the grid's order, for particles already in it: the wet walls (the dry ones
+        set) and the work lists."""
+        self.launch(walls.mark_wet_walls, self)
         self.launch(build_work_lists, self)
 
     def extrapolate_walls(self) -> None:
@@ -304,38 +306,49 @@ class Solver:
         self.started = True
 
     def step(self, sensor_slot: int = -1) -> None:
-        """Advance from step n to n+1; sample the sensors at state n into ``sensor_slot`` if >= 0."""
+        """Advance from step n to n+1; sample the sensors at state n into ``sensor_slot`` if >= 0.
+
+        The step's launches (the sort when due, the walls, Shepard when due, the sensors when
+        asked, the rates and the leapfrog) run as one recorded graph, one for each combination
+        that occurs, the sensors' buffer row a run-time argument of it."""
+        parts = []
         if not self.started:
-            self.start()                      # sorts and extrapolates the walls
+            self.start()                      # sorts, extrapolates the walls, the rates at t = 0
             self.n_sorts += 1
         elif self._sort_due:
-            self._replay("sort+walls", self._sort_and_walls)
+            parts += ["sort", "walls"]
             self.n_sorts += 1
         else:
-            self._replay("walls", self.extrapolate_walls)
+            parts.append("walls")
         k = self.scene.numerics.shepard_interval
         if k > 0 and self.step_count > 0 and self.step_count % k == 0:
-            self._replay("shepard+walls", self._shepard_and_walls)
-        if sensor_slot >= 0:
-            self.sample_sensors(sensor_slot)
-        self._replay("rates+integrate", self._rates_and_integrate)
+            parts += ["shepard", "walls"]
+        if sensor_slot >= 0 and self.n_sensors:
+            parts.append("sensors")
+        parts.append("rates+integrate")
+        self._replay(tuple(parts), slot=max(sensor_slot, 0))
         self.step_count += 1
         if self.step_count == self.gate_stop_step:
             integrator.stop_gate(self)
         self._sort_due = self._moved_past_skin()
 
-    def _sort_and_walls(self) -> None:
-        self.sort()
-        self.extrapolate_walls()
-
-    def _shepard_and_walls(self) -> None:
-        self.shepard()
-        self.extrapolate_walls()
-
-    def _rates_and_integrate(self) -> None:
-        # V and p / rho^2 are current: the leapfrog, Shepard and the walls keep them so
-        self.launch(rates.fluid_rates, self)
-        self.integrate()                      # also finds the largest move since the last sort
+    def _launch_parts(self, parts: tuple[str, ...], slot: int) -> None:
+        """The launches of a step's ``parts`` (names of :meth:`step`), in order."""
+        for part in parts:
+            if part == "sort":
+                self.sort()
+            elif part == "walls":
+                self.extrapolate_walls()
+            elif part == "shepard":
+                self.shepard()
+            elif part == "sensors":
+                self.launch(sensors.sample_sensors, self, Var("slot", slot))
+            elif part == "rates+integrate":
+                # V and p / rho^2 are current: the leapfrog, Shepard and the walls keep them so
+                self.launch(rates.fluid_rates, self)
+                self.integrate()              # also finds the largest move since the last sort
+            else:
+                raise ValueError(f"no step part {part!r}")
 
     def check_displacement(self) -> None:
         """The largest move since the last sort, for the next step to decide on sorting."""
@@ -346,21 +359,26 @@ class Solver:
         """Whether a particle has moved a skin since the last sort (always, with no skin)."""
         return self.skin <= 0.0 or float(self.displacement2[None]) >= self.skin ** 2
 
-    def _replay(self, name: str, fn) -> None:
-        """Run ``fn``'s launches, from a recorded graph when graphs are on (``replay.py``)."""
+    def _replay(self, parts: tuple[str, ...], slot: int = 0) -> None:
+        """Run the launches of ``parts``, from their recorded graph when graphs are on
+        (``replay.py``; ``slot`` is its run-time argument)."""
         if not self.use_graphs:
-            fn()
+            self._launch_parts(parts, slot)
             return
-        if name not in self._sequences:
+        if parts not in self._sequences:
             try:
-                self._sequences[name] = self.launch.record(fn)
+                self._sequences[parts] = self.launch.record(lambda: self._launch_parts(parts, slot))
             except Exception as exc:          # a backend without compute graphs: launch directly
                 warnings.warn(f"compute graphs unavailable ({exc}); launching kernels one by one",
                               stacklevel=2)
                 self.use_graphs = False
-                fn()
+                self._launch_parts(parts, slot)
                 return
-        self._sequences[name].run()
+        seq = self._sequences[parts]
+        if "sensors" in parts:
+            seq.run(slot=slot)
+        else:
+            seq.run()
 
     # ------------------------------------------------------------------ checks and host copies
     def check(self) -> Diagnostics:

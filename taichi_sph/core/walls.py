@@ -17,6 +17,7 @@ import taichi as ti
 
 from ..physics import FLUID, WALL
 from .loops import for_each_particle
+from .particles import copy_particle
 from .terms import kernel_w_tab, pair_factors, tait_density, wall_pressure_term
 
 
@@ -59,7 +60,7 @@ def set_wall_state(s: ti.template(), i, pw):
 @ti.kernel
 def mark_wet_walls(s: ti.template()):
     """After a sort: the wall particles whose grid cell is within the stencil of a cell holding
-    fluid (``NeighbourGrid.mark_near_fluid``), i.e. every wall particle with a fluid particle
+    fluid (``NeighbourGrid.near_fluid``), i.e. every wall particle with a fluid particle
     within R h plus the skin, and some more. Until the next sort no particle moves more than the
     skin, so a wall particle not marked has no fluid in its support: its eq. (7) is the empty sum
     (p_w = 0), set here once, and it is not looked at again until the next sort (the tall walls
@@ -76,10 +77,18 @@ def _mark_wet(s: ti.template(), i):
             set_wall_state(s, i, 0.0)
 
 
-def wet_walls(s) -> None:
-    """Mark the wet walls after a sort (and set the dry ones), through the solver's launcher."""
-    s.grid.mark_near_fluid(s.launch)
-    s.launch(mark_wet_walls, s)
+@ti.kernel
+def copy_back_and_mark_wet(s: ti.template()):
+    """The sort's last pass: every particle copied back from the sort's target ``s.spare`` into
+    ``s.ps``, and then, if a wall particle, marked as in :func:`mark_wet_walls`; one pass, not
+    two (each pass over the particles wakes the CPU threads)."""
+    for_each_particle(s.ps.n, s.blocks.stream, s.blocks.tasks, _copy_back_and_mark, s)
+
+
+@ti.func
+def _copy_back_and_mark(s: ti.template(), i):
+    copy_particle((s.spare, s.ps), i)
+    _mark_wet(s, i)
 
 
 @ti.kernel
