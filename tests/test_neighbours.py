@@ -19,7 +19,9 @@ def _by_id(solver, array) -> np.ndarray:
 
 def test_graphs_replay_the_direct_launches_bit_for_bit_whatever_the_blocks(ti_cpu, configs_dir):
     """The graphs against direct launches, and the particle loops in the default blocks against
-    ragged ones (7 and 3 particles, so every loop ends inside a block): the same results."""
+    ragged ones (7 and 3 particles, so every loop ends inside a block) and against a GPU's (one
+    particle a block, the backend's own thread blocks, the sensors in parallel), here on the
+    CPU: the same results."""
     from taichi_sph.core.loops import Blocks, loop_blocks
     from taichi_sph.core.solver import Solver
     from taichi_sph.config import loads_scene
@@ -29,18 +31,21 @@ def test_graphs_replay_the_direct_launches_bit_for_bit_whatever_the_blocks(ti_cp
     odd = Blocks(stream=7, pairs=3, tasks=1)
     assert odd != loop_blocks()
     a, b = Solver(scene, use_graphs=True), Solver(scene, use_graphs=False, blocks=odd)
+    c = Solver(scene, use_graphs=True, blocks=Blocks(stream=1, pairs=1, tasks=0))
     assert b.grid.blocks == b.ps.blocks == odd and a.blocks == loop_blocks()
     for k in range(60):                              # each sample into its own row of the buffer
-        a.step(k // 5 if k % 5 == 0 else -1)
-        b.step(k // 5 if k % 5 == 0 else -1)
+        for s in (a, b, c):
+            s.step(k // 5 if k % 5 == 0 else -1)
     assert a.use_graphs and a._sequences            # the graphs did run
-    sa, sb = a.state_numpy(), b.state_numpy()
-    for key in sa:
-        np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
     rows = a.read_sensor_buffer(12)
     assert (rows != 0).any(axis=1).all() and (rows[1:] != rows[:-1]).any(axis=1).all()   # each went where asked
-    np.testing.assert_array_equal(rows, b.read_sensor_buffer(12))
-    assert a.n_sorts == b.n_sorts
+    sa = a.state_numpy()
+    for other in (b, c):
+        so = other.state_numpy()
+        for key in sa:
+            np.testing.assert_array_equal(sa[key], so[key], err_msg=f"{key}, blocks {other.blocks}")
+        np.testing.assert_array_equal(rows, other.read_sensor_buffer(12))
+        assert a.n_sorts == other.n_sorts
 
 
 def test_a_recorded_sequence_takes_its_named_arguments_anew_on_each_run(ti_cpu):
