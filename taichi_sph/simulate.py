@@ -57,6 +57,7 @@ import numpy as np
 
 from . import code_version, solver_digest
 from .core import backend
+from .host import cpu_ticks, steal_share
 from .config import (CFL_MAX, CFL_MAX_WALL_OPTION, WALL_FLOOR_FOR_CFL, ConfigError, Scene, load_scene,
                      loads_scene)
 from .io.recorder import CHECKPOINT_NAME, CheckpointError, planned_frames, planned_samples
@@ -105,6 +106,7 @@ class RunSummary:
     record_time_s: float = 0.0     # of the wall time: frames, sensor flushes, checkpoints
     cpu_time_s: float = 0.0        # CPU time of all threads during the loop (this session's part)
     check_time_s: float = 0.0      # of the wall time: the blow-up checks and the last good state
+    host_steal: float | None = None  # share of the machine's CPU time the hypervisor gave others (host.py)
 
     @property
     def particle_steps_per_s(self) -> float:
@@ -119,12 +121,17 @@ class RunSummary:
                 f"{self.steps} steps to t = {self.t_end:.4g} s in {self.wall_time_s:.1f} s "
                 f"(+{self.compile_time_s:.1f} s start-up) on {self.arch}: "
                 f"{self.particle_steps_per_s / 1e6:.2f} M particle-steps/s "
-                f"({self.fluid_steps_per_s / 1e6:.2f} M fluid); CPU use {self._share(self.cpu_time_s, 0)}, "
+                f"({self.fluid_steps_per_s / 1e6:.2f} M fluid); CPU use {self._share(self.cpu_time_s, 0)}"
+                + (f" (the host took {100 * self.host_steal:.1f} % of the machine's CPU time)"
+                   if self.host_steal is not None and self.host_steal >= STEAL_SHOWN else "") + ", "
                 f"recording {self._share(self.record_time_s)}, "
                 f"checks {self._share(self.check_time_s)} of the time\n  run file: {self.run_file}")
 
     def _share(self, seconds: float, digits: int = 1) -> str:
         return f"{100 * seconds / max(self.wall_time_s, 1e-9):.{digits}f} %"
+
+
+STEAL_SHOWN = 0.01     # the summary names the host's steal (host.py) from this share of the CPU time up
 
 
 # ----------------------------------------------------------------------------- checks before running
@@ -468,6 +475,7 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
     spent = {"record": 0.0, "check": 0.0}     # s of the loop spent recording and checking
     compile_s = 0.0
     t_loop, cpu_loop = time.perf_counter(), time.process_time()
+    ticks_loop = cpu_ticks()
     try:
         try:
             if not solver.started:
@@ -478,6 +486,7 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
             compile_s = time.perf_counter() - t_start
             t_loop = time.perf_counter()
             cpu_loop = time.process_time()
+            ticks_loop = cpu_ticks()
             last_ck = t_loop
             ci = scene.output.checkpoint_interval
             clock = time.perf_counter
@@ -518,13 +527,14 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
             bar.close()
         wall = wall_time_before + time.perf_counter() - t_loop
         cpu = time.process_time() - cpu_loop
+        steal = steal_share(ticks_loop, cpu_ticks())
         if failure is not None:
             message = _record_failure(failure, solver, scene, rec, writer, last_good)
         else:
             rec.checkpoint(wall)
         writer.set_attrs(steps=solver.step_count, wall_time_s=wall, status=status, message=message,
                          record_time_s=spent["record"], check_time_s=spent["check"], cpu_time_s=cpu,
-                         threads=int(info.get("threads") or 0))
+                         host_steal=-1.0 if steal is None else steal, threads=int(info.get("threads") or 0))
         writer.close(trim=status != "interrupted")
     except OSError as exc:
         _close_quietly(writer, status="failed", message=f"writing the output failed: {exc}")
@@ -541,7 +551,7 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
                          n_wall=solver.n_wall, steps=solver.step_count, t_end=solver.time,
                          wall_time_s=wall, compile_time_s=compile_s, arch=info["arch"], status=status,
                          message=message, record_time_s=spent["record"], check_time_s=spent["check"],
-                         cpu_time_s=cpu)
+                         cpu_time_s=cpu, host_steal=steal)
     if failure is not None:
         raise UnstableRun(message, failure.step, failure.time_s, failure.kind, failure.what,
                           last_good.step, run_path)

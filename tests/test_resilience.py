@@ -123,6 +123,18 @@ def test_resume_reproduces_the_uninterrupted_run_bit_for_bit(reference, tmp_path
         assert f["sensors/time"].shape[0] == f["sensors/count"][()] == len(reference["time"])
         assert f["frames/position"].shape[0] == f["frames/count"][()]
         assert f.attrs["status"] == "finished"
+        steal = float(f.attrs["host_steal"])                 # this session's loop; -1: not known
+        assert steal == -1.0 or 0.0 <= steal <= 1.0
+    assert s3.host_steal is None or s3.host_steal == pytest.approx(steal)
+
+
+def test_the_summary_names_the_hosts_steal_when_it_matters(tmp_path):
+    def line(steal):
+        return simulate.RunSummary(name="t", out_dir=tmp_path, run_file=tmp_path / "run.h5", n_fluid=10, n_wall=5,
+                                   steps=100, t_end=0.1, wall_time_s=2.0, compile_time_s=1.0, arch="x64",
+                                   status="finished", cpu_time_s=3.0, host_steal=steal).text()
+    assert "CPU use 150 % (the host took 8.8 % of the machine's CPU time)," in line(0.088)
+    assert "CPU use 150 %, recording" in line(0.001) and "CPU use 150 %, recording" in line(None)
 
 
 def test_resume_refuses_a_different_scene(reference, tmp_path):

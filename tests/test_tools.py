@@ -41,6 +41,16 @@ def test_benchmark_reports_every_figure_from_a_frame_in_motion(small_run):
                                       "sensors", "shepard"}
     assert 0 <= r["sorts"] <= 20
     assert r["fluid_particle_steps_per_s"] == pytest.approx(r["n_fluid"] / (r["step_ms"] / 1e3))
+    assert r["host_steal"] is None or 0.0 <= r["host_steal"] <= 1.0
+
+
+def test_the_hosts_steal_is_its_share_of_the_machines_cpu_time():
+    from taichi_sph.host import cpu_ticks, steal_share
+    before = cpu_ticks("cpu  100 0 20 800 0 0 0 80 0 0\ncpu0 50 0 10 400 0 0 0 40 0 0\n")
+    after = cpu_ticks("cpu  400 0 40 1300 0 0 0 260 0 0\n")
+    assert before == [100, 0, 20, 800, 0, 0, 0, 80, 0, 0]
+    assert steal_share(before, after) == pytest.approx(180 / 1000)   # 300 + 20 + 500 + 180 ticks
+    assert cpu_ticks("intr 1 2 3\n") is None and steal_share(None, after) is None
 
 
 def test_benchmark_without_skin_sorts_every_step_in_the_blocks_asked_for():

@@ -13,7 +13,9 @@ benchmark of a flow in motion starts from a saved frame with ``--from-run RUN.h5
 Compilation and a warm-up come first and are reported apart; ``ti.sync()`` is called before
 every clock read. Prints backend, precision, particle counts, mean neighbours, wall seconds,
 particle-steps per second (all particles, and fluid particles only), pair interactions per
-second, the share of time per kernel and the peak memory. On the CPU it uses 2 threads unless
+second, the share of time per kernel, the peak memory, and on Linux the share of the machine's
+CPU time the hypervisor gave to others while the steps ran (steal: on a shared host it slows the
+steps and caps their CPU use). On the CPU it uses 2 threads unless
 told otherwise. With --scaling every size runs in a fresh process, so the peak memory of each
 is its own.
 """
@@ -31,6 +33,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from taichi_sph.host import cpu_ticks, steal_share  # noqa: E402  (no Taichi in it)
 
 
 def _sync():
@@ -133,6 +136,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
     interval = scene.sensors.interval
     sorts0 = solver.n_sorts
     chunk_s = []
+    ticks0 = cpu_ticks()
     t0, c0 = time.perf_counter(), time.process_time()
     for c in range(CHUNKS):
         _sync()
@@ -142,6 +146,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         _sync()
         chunk_s.append((time.perf_counter() - tc) / ((c + 1) * steps // CHUNKS - c * steps // CHUNKS))
     wall = time.perf_counter() - t0
+    steal = steal_share(ticks0, cpu_ticks())
     sorts = solver.n_sorts - sorts0
     step_s = statistics.median(chunk_s)        # the headline: the median chunk's seconds per step
     cpu = time.process_time() - c0       # CPU seconds of all threads: what other jobs cannot inflate
@@ -189,6 +194,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         "kernel_ms": {k: v * 1e3 for k, v in parts.items()},
         "kernel_cpu_use": use,
         "cpu_use": cpu / wall,
+        "host_steal": steal,
         "peak_host_memory_mb": rss / 2 ** 20,
         "peak_device_memory_mb": device_mem,
         "stable": diag.non_finite == 0,
@@ -218,7 +224,9 @@ def report(r: dict) -> str:
         f"one sort of the grid {r['sort_ms']:.2f} ms; time per step and kernel: " + ", ".join(f"{k} {100 * v:.1f} % ({r['kernel_ms'][k]:.2f} ms)"
                                         for k, v in r["kernel_share"].items()),
         f"CPU use (CPU s of all threads per wall s): the steps {r['cpu_use']:.2f}; each part timed alone: "
-        + ", ".join(f"{k} {u:.2f}" for k, u in r["kernel_cpu_use"].items()),
+        + ", ".join(f"{k} {u:.2f}" for k, u in r["kernel_cpu_use"].items())
+        + (f"; the host took {100 * r['host_steal']:.1f} % of the machine's CPU time during the steps (steal)"
+           if r.get("host_steal") is not None else ""),
         f"peak host memory {r['peak_host_memory_mb']:.0f} MiB"
         + (f", device {r['peak_device_memory_mb']:.0f} MiB" if r["peak_device_memory_mb"] else
            ", device memory: not reported by Taichi on this backend"),

@@ -6,7 +6,9 @@ root attributes
     format_version, config_toml (the resolved scene), name, dx, h, rho0, c0, g,
     column_width, column_height, wall_x, n_fluid, n_wall, arch, precision,
     taichi_version, steps, wall_time_s, t_end, dt, status ("running", "finished",
-    "interrupted", "unstable"), and anything else the writer is given.
+    "interrupted", "unstable"), and anything else the writer is given; the step loop adds
+    cpu_time_s, record_time_s, check_time_s, threads and host_steal (the share of the machine's
+    CPU time the hypervisor gave to others during the last session's loop; -1 where unknown).
 Every series below has n (or k) complete rows, n = /sensors/count (k = /frames/count); a
 file whose run did not end (killed or interrupted) may hold more, preallocated, rows, which
 the reader ignores.
