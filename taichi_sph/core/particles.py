@@ -90,13 +90,32 @@ FRAME_ARRAYS = (("position", "x"), ("velocity", "v"), ("pressure", "p"), ("densi
                 ("kind", "kind"), ("mass", "mass"))
 
 
+@ti.kernel
+def gather_fluid(ps: ti.template(), n_fluid: ti.i32, x: ti.types.ndarray(), v: ti.types.ndarray(),
+                 p: ti.types.ndarray(), rho: ti.types.ndarray(), kind: ti.types.ndarray(), mass: ti.types.ndarray()):
+    """The fluid particles' FRAME_ARRAYS into host arrays, each at its id (``pid``): one launch for
+    all six, not one a field (a launch costs more than the copy of a coarse run's frame)."""
+    for i in range(ps.n):
+        k = ps.pid[i]
+        if k < n_fluid:
+            for a in ti.static(range(ps.dim)):
+                x[k, a] = ps.x[i][a]
+                v[k, a] = ps.v[i][a]
+            p[k] = ps.p[i]
+            rho[k] = ps.rho[i]
+            kind[k] = ps.kind[i]
+            mass[k] = ps.mass[i]
+
+
 def fluid_arrays_of(ps: Particles, n_fluid: int) -> dict[str, np.ndarray]:
     """Host copies of the fluid particles, put back in id order (the fields are in cell order)."""
-    pid = ps.pid.to_numpy()
-    sel = pid < n_fluid
-    order = np.empty(n_fluid, dtype=np.int64)
-    order[pid[sel]] = np.nonzero(sel)[0]
-    return {key: getattr(ps, name).to_numpy()[order] for key, name in FRAME_ARRAYS}
+    real = np.float64 if ps.real == ti.f64 else np.float32
+    out = {"position": np.empty((n_fluid, ps.dim), real), "velocity": np.empty((n_fluid, ps.dim), real),
+           "pressure": np.empty(n_fluid, real), "density": np.empty(n_fluid, real),
+           "kind": np.empty(n_fluid, np.int32), "mass": np.empty(n_fluid, real)}
+    if n_fluid:
+        gather_fluid(ps, n_fluid, *(out[key] for key, _ in FRAME_ARRAYS))
+    return out
 
 
 def is_fluid(kind) -> np.ndarray:
