@@ -88,6 +88,9 @@ class OutputFailed(RuntimeError):
     """Writing the run file or a checkpoint failed during the run (e.g. the disk is full)."""
 
 
+STEAL_SHOWN = 0.01     # the summary names the host's steal (host.py) from this share of the CPU time up
+
+
 @dataclass
 class RunSummary:
     name: str
@@ -129,9 +132,6 @@ class RunSummary:
 
     def _share(self, seconds: float, digits: int = 1) -> str:
         return f"{100 * seconds / max(self.wall_time_s, 1e-9):.{digits}f} %"
-
-
-STEAL_SHOWN = 0.01     # the summary names the host's steal (host.py) from this share of the CPU time up
 
 
 # ----------------------------------------------------------------------------- checks before running

@@ -60,6 +60,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from taichi_sph.host import COUNTED, cpu_ticks  # noqa: E402  (no Taichi in it)
 
 CONFIG = REPO / "configs" / "lobovsky_03.toml"
 PEER_DIR = Path(os.environ.get("DSPH_PEER", REPO.parent / "shared" / "peers" / "dualsphysics"))
@@ -92,16 +93,13 @@ class CompareError(RuntimeError):
 # ----------------------------------------------------------------------------- measuring a child
 def parse_proc_stat(text: str) -> tuple[float, float]:
     """(busy, total) CPU time in clock ticks, all cores, from the ``cpu`` line of
-    ``/proc/stat`` (user nice system idle iowait irq softirq steal ...). Idle and iowait are
-    not busy; steal (time the hypervisor gave to others) is, since it disturbs a timing too."""
-    for line in text.splitlines():
-        cols = line.split()
-        if cols and cols[0] == "cpu":
-            v = [float(c) for c in cols[1:9]]
-            if len(v) < 8:
-                raise ValueError(f"/proc/stat: too few fields in {line!r}")
-            return sum(v) - v[3] - v[4], sum(v)
-    raise ValueError("/proc/stat: no 'cpu' line")
+    ``/proc/stat`` (``taichi_sph.host.cpu_ticks``). Idle and iowait are not busy; steal (time
+    the hypervisor gave to others) is, since it disturbs a timing too."""
+    ticks = cpu_ticks(text)
+    if ticks is None:
+        raise ValueError("/proc/stat: no 'cpu' line with the eight counters")
+    v = ticks[:COUNTED]
+    return float(sum(v) - v[3] - v[4]), float(sum(v))
 
 
 def machine_busy_s() -> float:
