@@ -36,6 +36,7 @@ def test_child_cpu_time_is_the_childs_own(tmp_path):
     assert use.cpu_s == pytest.approx(own, rel=0.1, abs=0.08)   # + the interpreter's start-up
     assert use.cpu_percent == pytest.approx(100 * use.cpu_s / use.wall_s)
     assert use.others_percent >= 0
+    assert 0.0 <= use.steal <= 1.0                  # the hypervisor's share meanwhile (Linux)
 
 
 def test_grandchildren_count_and_this_process_does_not(tmp_path):
@@ -70,10 +71,12 @@ def test_machine_busy_time_and_what_others_used():
     assert cmp.machine_busy_s() > 0
 
 
-def _run(code, steps, loop, n_fluid=20000, window=0.6, dx=0.003, threads=2, fronts=(), others=1.0):
+def _run(code, steps, loop, n_fluid=20000, window=0.6, dx=0.003, threads=2, fronts=(), others=1.0,
+         steal=float("nan")):
     return cmp.CodeRun(code=code, version="v", threads=threads, window_s=window, dx=dx, n_fluid=n_fluid,
                        steps=steps, loop_wall_s=loop, process_wall_s=loop + 2.0, cpu_s=1.5 * (loop + 2.0),
                        started="2025-01-01 00:00:00 UTC", load_before=0.1, others_percent=others,
+                       host_steal_percent=steal,
                        fronts=list(fronts))
 
 
@@ -107,6 +110,11 @@ def test_table_rows_ratios_and_caution():
     busy = cmp.markdown(cmp.report({"DualSPHysics": DSPH, "taichi_sph": _run("taichi_sph", 19409, 125.0, others=40)},
                                    window_s=0.6, machine=machine, date="today"))
     assert "DISTURBED" in busy and "run of taichi_sph" in busy and "| 40 % |" in busy
+    assert "| host steal |" in text and rows["taichi_sph"].endswith("| n/a |")    # steal unknown
+    stolen = cmp.markdown(cmp.report({"DualSPHysics": DSPH,
+                                      "taichi_sph": _run("taichi_sph", 19409, 125.0, steal=13.4)},
+                                     window_s=0.6, machine=machine, date="today"))
+    assert [ln for ln in stolen.splitlines() if ln.startswith("| taichi_sph")][0].endswith("| 13.4 % |")
     alone = cmp.markdown(cmp.report({"DualSPHysics": None, "taichi_sph": TSPH}, window_s=0.6,
                                     machine=machine, date="today"))
     assert "| DualSPHysics | not run |" in alone and "**n/a**" in alone

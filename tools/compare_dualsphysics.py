@@ -38,7 +38,9 @@ Both codes write particle output at the same interval (0.01 s), so both pay for 
 Timings are comparable only when nothing else runs on the machine. To show whether it did, the
 table gives, for each run, the CPU use of all other processes meanwhile ("others": the whole
 machine's busy time from /proc/stat, less the child's), and flags a run where it exceeds 10 %
-of a core as disturbed. Each code's result is also kept as JSON in the work directory
+of a core as disturbed. On a virtual machine the hypervisor's steal counts among the others; the
+column "host steal" gives it alone, as a share of the machine's CPU time (as the run summary of
+``taichi_sph.simulate`` does). Each code's result is also kept as JSON in the work directory
 (``--workdir``), so that ``--skip-dualsphysics`` / ``--skip-taichi`` reuse the other one.
 Reading the results needs numpy and h5py only; Taichi runs in the child process.
 """
@@ -60,7 +62,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from taichi_sph.host import COUNTED, cpu_ticks  # noqa: E402  (no Taichi in it)
+from taichi_sph.host import COUNTED, cpu_ticks, steal_share  # noqa: E402  (no Taichi in it)
 
 CONFIG = REPO / "configs" / "lobovsky_03.toml"
 PEER_DIR = Path(os.environ.get("DSPH_PEER", REPO.parent / "shared" / "peers" / "dualsphysics"))
@@ -83,7 +85,8 @@ RESULT_FILES = {"DualSPHysics": "dualsphysics.json", "taichi_sph": "taichi_sph.j
 OTHER_CPU_WARN_PERCENT = 10.0      # other processes' CPU use during a run above which its
                                     # timing is flagged as disturbed (% of one core)
 CAUTION = ("Timings are comparable only when nothing else runs on the machine: the column "
-           "'others' is the CPU use of all other processes during each run (% of one core).")
+           "'others' is the CPU use of all other processes during each run (% of one core), the "
+           "hypervisor's steal included; 'host steal' is that steal alone (% of the machine's CPU time).")
 
 
 class CompareError(RuntimeError):
@@ -115,13 +118,15 @@ def machine_busy_s() -> float:
 @dataclass
 class ChildUsage:
     """One finished child process: exit code, wall time (s), user and system CPU time (s) of
-    the child and all the descendants it waited for, and the CPU time (s) the whole machine
-    spent meanwhile (NaN where unknown)."""
+    the child and all the descendants it waited for, the CPU time (s) the whole machine
+    spent meanwhile, and the share of the machine's CPU time the hypervisor took meanwhile
+    (``steal``; NaN where unknown)."""
     returncode: int
     wall_s: float
     user_s: float
     sys_s: float
     machine_busy_s: float = float("nan")
+    steal: float = float("nan")
 
     @property
     def cpu_s(self) -> float:
@@ -146,7 +151,7 @@ def run_measured(cmd, *, log: Path | None = None, env=None, cwd=None) -> ChildUs
     and that of the descendants it reaped, and nothing of this process or of other children."""
     out = open(log, "w") if log is not None else subprocess.DEVNULL
     try:
-        busy0 = machine_busy_s()
+        busy0, ticks0 = machine_busy_s(), cpu_ticks()
         t0 = time.perf_counter()
         proc = subprocess.Popen([str(c) for c in cmd], stdout=out, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, env=env, cwd=cwd)
@@ -158,12 +163,13 @@ def run_measured(cmd, *, log: Path | None = None, env=None, cwd=None) -> ChildUs
             raise
         wall = time.perf_counter() - t0
         busy = machine_busy_s() - busy0
+        steal = steal_share(ticks0, cpu_ticks())
         proc.returncode = os.waitstatus_to_exitcode(status)   # so Popen does not wait again
     finally:
         if log is not None:
             out.close()
     return ChildUsage(returncode=proc.returncode, wall_s=wall, user_s=ru.ru_utime, sys_s=ru.ru_stime,
-                      machine_busy_s=busy)
+                      machine_busy_s=busy, steal=float("nan") if steal is None else steal)
 
 
 # ----------------------------------------------------------------------------- one code's result
@@ -183,6 +189,7 @@ class CodeRun:
     started: str                      # ISO date and time (UTC) of the run's start
     load_before: float                # 1-minute load average just before the run
     others_percent: float = float("nan")   # other processes' CPU use during the run, % of a core
+    host_steal_percent: float = float("nan")   # the hypervisor's steal during it, % of the machine
     fronts: list = field(default_factory=list)   # [t s, largest fluid x m, own front x m or None]
     notes: list = field(default_factory=list)
 
@@ -222,6 +229,12 @@ def ratios(taichi: CodeRun | None, dsph: CodeRun | None) -> dict:
 # ----------------------------------------------------------------------------- the report
 def _num(x: float, fmt: str) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
+
+
+def _pct(x: float, fmt: str = ".1f") -> str:
+    """A percentage for the table, "n/a" where unknown (an older kept result, or not Linux)."""
+    s = _num(x, fmt)
+    return s if s == "n/a" else s + " %"
 
 
 def front_rows(taichi: CodeRun | None, dsph: CodeRun | None, *, window_s: float) -> list[dict]:
@@ -273,17 +286,18 @@ def markdown(rep: dict) -> str:
              f"Date: {rep['date']}. Machine: {m['cores']} cores, {m['cpu_model']}, {m['os']}.",
              "", CAUTION, "",
              "| code | version | threads | steps | loop wall time | process wall time "
-             "| fluid particle-steps/s | CPU use | others |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| fluid particle-steps/s | CPU use | others | host steal |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name in ("DualSPHysics", "taichi_sph"):
         r = rep["runs"].get(name)
         if r is None:
-            lines.append(f"| {name} | not run | | | | | | | |")
+            lines.append(f"| {name} | not run | | | | | | | | |")
             continue
         lines.append(f"| {name} | {r['version']} | {r['threads']} | {r['steps']:,} "
                      f"| {r['loop_wall_s']:.1f} s | {r['process_wall_s']:.1f} s "
                      f"| {_num(r['fluid_particle_steps_per_s'] / 1e6, '.2f')} M "
-                     f"| {_num(r['cpu_percent'], '.0f')} % | {_num(r['others_percent'], '.0f')} % |")
+                     f"| {_num(r['cpu_percent'], '.0f')} % | {_num(r['others_percent'], '.0f')} % "
+                     f"| {_pct(r.get('host_steal_percent', float('nan')))} |")
     q = rep["ratios"]
     lines += ["",
               f"- fluid particle-steps/s, taichi_sph / DualSPHysics: **{_num(q['steps_rate'], '.2f')}** "
@@ -294,7 +308,7 @@ def markdown(rep: dict) -> str:
         lines.append("- NOT comparable: the two runs differ in window, spacing or threads")
     busy = [n for n, r in rep["runs"].items() if not r["others_percent"] <= OTHER_CPU_WARN_PERCENT]
     if busy:
-        lines.append(f"- DISTURBED: other processes used more than {OTHER_CPU_WARN_PERCENT:g} % of a core "
+        lines.append(f"- DISTURBED: other processes or the host used more than {OTHER_CPU_WARN_PERCENT:g} % of a core "
                      f"(or it is unknown) during the run of {' and '.join(busy)}: not a timing to quote")
     for name in ("DualSPHysics", "taichi_sph"):
         r = rep["runs"].get(name)
@@ -444,7 +458,8 @@ def run_dualsphysics(args, workdir: Path) -> CodeRun:
     return CodeRun(code="DualSPHysics", version=f"{version}{' at ' + commit if commit else ''} CPU",
                    threads=args.threads, window_s=args.window, dx=args.dx, n_fluid=n_fluid, steps=steps,
                    loop_wall_s=loop, process_wall_s=use.wall_s, cpu_s=use.cpu_s, started=started,
-                   load_before=load, others_percent=use.others_percent, fronts=fronts, notes=notes)
+                   load_before=load, others_percent=use.others_percent,
+                   host_steal_percent=100.0 * use.steal, fronts=fronts, notes=notes)
 
 
 # ----------------------------------------------------------------------------- taichi_sph
@@ -493,7 +508,7 @@ def run_taichi(args, workdir: Path) -> CodeRun:
                    threads=args.threads, window_s=args.window, dx=args.dx, n_fluid=int(a["n_fluid"]),
                    steps=int(a["steps"]), loop_wall_s=float(a["wall_time_s"]), process_wall_s=use.wall_s,
                    cpu_s=use.cpu_s, started=started, load_before=load, others_percent=use.others_percent,
-                   fronts=taichi_fronts(run_file),
+                   host_steal_percent=100.0 * use.steal, fronts=taichi_fronts(run_file),
                    notes=notes)
 
 
