@@ -50,12 +50,13 @@ import signal
 import sys
 import time
 import uuid
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from . import code_version, solver_digest
+from . import code_version, host, solver_digest
 from .core import backend
 from .host import cpu_ticks, steal_share
 from .config import (CFL_MAX, CFL_MAX_WALL_OPTION, WALL_FLOOR_FOR_CFL, ConfigError, Scene, load_scene,
@@ -809,6 +810,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, e.g. --set numerics.dx=0.012 (repeatable)")
     p.add_argument("--threads", type=int, help="CPU threads (default: all cores)")
+    p.add_argument("--keep-cpus-awake", action="store_true",
+                   help="on a virtual machine, keep its CPUs from halting between launches with "
+                        "one lowest-priority spinner a thread (Linux; uses otherwise idle CPU time)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--overwrite", action="store_true", help="replace an existing run in the output directory")
     mode.add_argument("--resume", action="store_true", help="continue the run in the output directory "
@@ -827,6 +831,8 @@ def resume_command(args) -> str:
         parts += ["--arch", args.arch]
     if args.threads is not None:
         parts += ["--threads", str(args.threads)]
+    if args.keep_cpus_awake:
+        parts.append("--keep-cpus-awake")
     for o in args.overrides:
         parts += ["--set", o]
     return " ".join(shlex.quote(p) for p in parts)
@@ -841,8 +847,12 @@ def main(argv=None) -> int:
         if args.check:
             print(scene.to_toml(), end="")
             return EXIT_OK
-        summary = run(scene, args.out, arch=args.arch, threads=args.threads, overwrite=args.overwrite,
-                      resume=args.resume, progress=False if args.no_progress else None)
+        if args.keep_cpus_awake and not host.can_keep_awake():
+            warnings.warn("--keep-cpus-awake needs Linux's SCHED_IDLE; running without it", stacklevel=1)
+        spinners = (args.threads or os.cpu_count() or 1) if args.keep_cpus_awake else 0
+        with host.cpus_kept_awake(spinners):
+            summary = run(scene, args.out, arch=args.arch, threads=args.threads, overwrite=args.overwrite,
+                          resume=args.resume, progress=False if args.no_progress else None)
     except (ConfigError, backend.BackendError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
