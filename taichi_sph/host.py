@@ -40,11 +40,15 @@ def steal_share(before: list[int] | None, after: list[int] | None) -> float | No
 # A spinner: at SCHED_IDLE it runs only on a CPU that has nothing else to run, so it yields at once
 # to the solver's threads, and it keeps that virtual CPU from halting between two launches (a
 # halted vCPU gives its physical core back to the host, and waits for it again at the next launch:
-# measured as steal). It exits by itself when its parent is gone, whatever killed the parent.
+# measured as steal). It exits by itself when its parent is gone, whatever killed the parent,
+# and at once where the idle class is refused.
 _SPINNER = """
 import os, sys
 parent = int(sys.argv[1])
-os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+try:
+    os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+except OSError:          # never spin at a normal priority, against the solver's own threads
+    sys.exit(0)
 while os.getppid() == parent:
     for _ in range(100000):
         pass
