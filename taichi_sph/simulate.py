@@ -56,9 +56,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import code_version, host, solver_digest
+from . import code_version, solver_digest
 from .core import backend
-from .host import cpu_ticks, steal_share
+from .host import can_keep_awake, cpu_ticks, cpus_kept_awake, steal_share
 from .config import (CFL_MAX, CFL_MAX_WALL_OPTION, WALL_FLOOR_FOR_CFL, ConfigError, Scene, load_scene,
                      loads_scene)
 from .io.recorder import CHECKPOINT_NAME, CheckpointError, planned_frames, planned_samples
@@ -847,10 +847,10 @@ def main(argv=None) -> int:
         if args.check:
             print(scene.to_toml(), end="")
             return EXIT_OK
-        if args.keep_cpus_awake and not host.can_keep_awake():
+        if args.keep_cpus_awake and not can_keep_awake():
             warnings.warn("--keep-cpus-awake needs Linux's SCHED_IDLE; running without it", stacklevel=1)
         spinners = (args.threads or os.cpu_count() or 1) if args.keep_cpus_awake else 0
-        with host.cpus_kept_awake(spinners):
+        with cpus_kept_awake(spinners):
             summary = run(scene, args.out, arch=args.arch, threads=args.threads, overwrite=args.overwrite,
                           resume=args.resume, progress=False if args.no_progress else None)
     except (ConfigError, backend.BackendError) as exc:
