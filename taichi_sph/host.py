@@ -55,6 +55,14 @@ while os.getppid() == parent:
 """
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity where Linux tells it, else all)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def can_keep_awake() -> bool:
     """Whether :func:`cpus_kept_awake` can work here (Linux's SCHED_IDLE)."""
     return hasattr(os, "SCHED_IDLE") and hasattr(os, "sched_setscheduler")

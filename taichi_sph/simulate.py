@@ -502,7 +502,11 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
                     t0 = clock()
                     rec.write_frame()
                     spent["record"] += clock() - t0
-                solver.step(rec.sensor_slot())
+                n0 = solver.step_count
+                solver.advance(rec.steps_free(_steps_to_event(n0, n_total, stop_after_steps,
+                                                              scene.numerics.check_interval)),
+                               rec.first_slot())
+                rec.took_steps(n0, solver.step_count)
                 if rec.flush_due():
                     t0 = clock()
                     rec.flush_sensors()
@@ -602,6 +606,17 @@ def diagnose(d, scene: Scene, c0: float) -> tuple[str, str] | None:
     if d.gone and scene.has_right_wall:
         return "gone", f"{d.gone} fluid particles left the closed tank"
     return None
+
+
+def _steps_to_event(step: int, n_total: int, stop_after: int | None, check_interval: int) -> int:
+    """Steps from ``step`` to the next one at which the loop must act (the end, a requested stop,
+    a check every ``check_interval`` steps): the most one :meth:`Solver.advance` may take."""
+    k = n_total - step
+    if stop_after is not None:
+        k = min(k, stop_after - step)
+    if check_interval > 0:
+        k = min(k, check_interval - step % check_interval)
+    return max(k, 1)
 
 
 def _check(solver, scene: Scene) -> None:

@@ -25,22 +25,39 @@ def leapfrog_step(s: ti.template()):
     """Eqs. (8)-(12) and (4) for every fluid particle (``s.fluid_list``); and, for the grid's skin, the largest
     squared move since the last sort into ``s.displacement2`` (a NaN position counts as
     NOT_FINITE, which forces the sort that parks it)."""
-    ps = s.ps
     s.displacement2[None] = 0.0
     n = s.n_fluid_listed[None]
     B = ti.static(s.blocks.stream)                    # loops.for_each_particle, with the move's maximum
     if ti.static(s.blocks.tasks > 0):                 # over a block
         ti.loop_config(block_dim=s.blocks.tasks)
     for b in range((n + B - 1) // B):
-        moved2 = 0.0
-        for t in range(b * B, ti.min(b * B + B, n)):
-            moved2 = ti.max(moved2, _leapfrog_one(s, s.fluid_list[t]))
-        ti.atomic_max(s.displacement2[None], moved2)           # one atomic a block
+        ti.atomic_max(s.displacement2[None], leapfrog_block(s, b * B, ti.min(b * B + B, n)))  # one atomic a block
     if ti.static(s.has_gate):                     # the gate's dummy particles rise at its speed
-        for i in range(ps.n):
-            if ps.kind[i] == WALL and ps.v[i][1] != 0.0:
-                ps.x[i] += s.k[None].dt * ps.v[i]
-                ti.atomic_max(s.displacement2[None], s.grid.moved2(ps.x[i], ps.x_ref[i]))
+        for i in range(s.ps.n):
+            moved2 = gate_move(s, i)
+            if moved2 > 0.0:
+                ti.atomic_max(s.displacement2[None], moved2)
+
+
+@ti.func
+def leapfrog_block(s: ti.template(), lo, hi):
+    """The leapfrog of the fluid particles listed lo to hi - 1; the largest squared move among them."""
+    moved2 = 0.0
+    for t in range(lo, hi):
+        moved2 = ti.max(moved2, _leapfrog_one(s, s.fluid_list[t]))
+    return moved2
+
+
+@ti.func
+def gate_move(s: ti.template(), i):
+    """Particle i, if one of the gate's moving dummy particles, rises a step at the gate's speed;
+    its squared move since the last sort (0 for any other particle)."""
+    ps = s.ps
+    moved2 = 0.0
+    if ps.kind[i] == WALL and ps.v[i][1] != 0.0:
+        ps.x[i] = ps.x[i] + s.k[None].dt * ps.v[i]       # a plain store: see _leapfrog_one
+        moved2 = s.grid.moved2(ps.x[i], ps.x_ref[i])
+    return moved2
 
 
 @ti.func

@@ -53,11 +53,11 @@ def _rates_pair(s: ti.template(), j, x_ij, r2, a: ti.template()):
 @ti.kernel
 def fluid_rates(s: ti.template()):
     """Dv/Dt (eq. 3 with gravity and eq. 5) and Drho/Dt (eq. 2) of every fluid particle (``s.fluid_list``)."""
-    for_each_particle(s.n_fluid_listed[None], s.blocks.pairs, s.blocks.tasks, _fluid_rates_one, s)
+    for_each_particle(s.n_fluid_listed[None], s.blocks.pairs, s.blocks.tasks, fluid_rates_one, s)
 
 
 @ti.func
-def _fluid_rates_one(s: ti.template(), t):
+def fluid_rates_one(s: ti.template(), t):
     """Eqs. (2), (3) and (5) at the fluid particle listed t-th."""
     ps = s.ps
     i = s.fluid_list[t]
@@ -84,11 +84,11 @@ def _shepard_pair(s: ti.template(), j, x_ij, r2, a: ti.template()):
 def shepard_density(s: ti.template()):
     """rho_i = sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij over fluid and wall particles, j = i
     included, eq. (6); into ``s.rho_tmp``."""
-    for_each_particle(s.n_fluid_listed[None], s.blocks.pairs, s.blocks.tasks, _shepard_one, s)
+    for_each_particle(s.n_fluid_listed[None], s.blocks.pairs, s.blocks.tasks, shepard_one, s)
 
 
 @ti.func
-def _shepard_one(s: ti.template(), t):
+def shepard_one(s: ti.template(), t):
     i = s.fluid_list[t]
     a = s.ShepardAcc(num=0.0, den=0.0)
     s.grid.for_each_neighbour(s.ps.x[i], _shepard_pair, s, a)
@@ -98,12 +98,18 @@ def _shepard_one(s: ti.template(), t):
 @ti.kernel
 def apply_shepard(s: ti.template()):
     """Replace rho^n and shift rho^(n-1/2) by the same amount, so the leapfrog keeps the filter."""
-    ps = s.ps
     for t in range(s.n_fluid_listed[None]):
-        i = s.fluid_list[t]
-        k = s.k[None]
-        delta = s.rho_tmp[i] - ps.rho[i]
-        ps.rho[i] = ps.rho[i] + delta                  # plain stores: see integrator.leapfrog_step
-        ps.rho_half[i] = ps.rho_half[i] + delta
-        ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)
-        ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])
+        apply_shepard_one(s, t)
+
+
+@ti.func
+def apply_shepard_one(s: ti.template(), t):
+    """Shepard's density (``s.rho_tmp``) at the fluid particle listed t-th."""
+    ps = s.ps
+    i = s.fluid_list[t]
+    k = s.k[None]
+    delta = s.rho_tmp[i] - ps.rho[i]
+    ps.rho[i] = ps.rho[i] + delta                  # plain stores: see integrator.leapfrog_step
+    ps.rho_half[i] = ps.rho_half[i] + delta
+    ps.p[i] = tait_pressure(ps.rho[i], k.rho0, k.b, k.gamma, k.gamma_int)
+    ps.vol[i], ps.p_rho2[i] = pair_factors(ps.mass[i], ps.rho[i], ps.p[i])

@@ -37,9 +37,15 @@ def sample_sensors(s: ti.template(), slot: ti.i32):
     if ti.static(s.blocks.tasks > 0 and s.n_sensors <= SERIAL_SENSORS):
         ti.loop_config(serialize=True)
     for m in range(s.n_sensors):
-        a = s.SensorAcc(sum_w=0.0, sum_pw=0.0, inv_h2=s.sensor_inv_h2[m])
-        s.grid.for_each_within(s.sensor_x[m], s.sensor_support2[m], _sensor_pair, s, a)
-        val = 0.0
-        if a.sum_w > 0.0:
-            val = a.sum_pw / a.sum_w
-        s.sensor_buf[slot, m] = val
+        sample_one(s, m, slot)
+
+
+@ti.func
+def sample_one(s: ti.template(), m, slot):
+    """Sensor m's eq. (14) into ``s.sensor_buf[slot, m]``."""
+    a = s.SensorAcc(sum_w=0.0, sum_pw=0.0, inv_h2=s.sensor_inv_h2[m])
+    s.grid.for_each_within(s.sensor_x[m], s.sensor_support2[m], _sensor_pair, s, a)
+    val = 0.0
+    if a.sum_w > 0.0:
+        val = a.sum_pw / a.sum_w
+    s.sensor_buf[slot, m] = val

@@ -25,7 +25,9 @@ than R h / 3, so a stencil still holds every neighbour within R h while no parti
 more than ``skin`` since the last sort. After each step one kernel finds the largest such
 displacement; when it reaches the skin, the next step sorts first. The sums see exactly the
 same neighbours as with a sort every step; only their order differs. ``skin=0`` sorts every
-step. The launches of a step run as one recorded compute graph (``replay.py``).
+step. The launches of a step run as one recorded compute graph (``replay.py``). On the CPU,
+``advance`` runs several steps in one launch instead, up to the next sort (``multistep.py``), with
+the same results bit for bit.
 """
 
 import math
@@ -36,6 +38,7 @@ import numpy as np
 import taichi as ti
 
 from ..config import Scene
+from ..host import usable_cpus
 from ..physics import FLUID, GONE, WALL, kernel_table_np
 from ..scene import (Particles as SceneParticles, build_domain, build_particles, build_sensors, gate_travel,
                      wall_reference_support)
@@ -43,6 +46,7 @@ from . import integrator, rates, sensors, walls
 from .constants import DENSITY_DIFFUSION, Constants
 from .grid import STENCIL_SUB, GridSpec, NeighbourGrid
 from .loops import Blocks, loop_blocks
+from .multistep import MAX_STEPS, LaunchState, run_steps
 from .particles import STATE_FIELDS, Particles, copy_into, fluid_arrays_of, permute_into
 from .replay import Launcher, Var
 
@@ -52,6 +56,14 @@ from .replay import Launcher, Var
 # 0.4 h: 338 s for lobovsky_03).
 NEIGHBOUR_SKIN = 0.3
 N_DIAG = 5        # check_state's numbers
+# Steps of one launch each after a launch of several steps in which a thread gave up waiting for
+# another (multistep.SPIN_LIMIT): the machine's CPUs are shared, and Taichi's own launches let a
+# waiting thread sleep. Doubled after each such launch in a row, up to the second.
+BACKOFF_STEPS, MAX_BACKOFF_STEPS = 100, 3200
+# Blocks of the rates a thread, at least, for advance() to run several steps a launch by default:
+# a smaller scene's step is too short to share well between threads that wait for each other
+# (1250 fluid particles on 2 threads gave up waiting every few hundred steps).
+MULTISTEP_MIN_BLOCKS = 8
 
 
 @dataclass
@@ -140,7 +152,8 @@ class Solver:
     """
 
     def __init__(self, scene: Scene, use_graphs: bool = True, skin: float = NEIGHBOUR_SKIN,
-                 particles: SceneParticles | None = None, blocks: Blocks | None = None):
+                 particles: SceneParticles | None = None, blocks: Blocks | None = None,
+                 multistep: bool | None = None):
         self.scene = scene
         self.dim = scene.dim                  # a compile-time constant of every kernel
         self.periodic = scene.dim == 3 and scene.tank.periodic_z
@@ -206,7 +219,16 @@ class Solver:
         fb.dense(ti.i, m).place(self.sensor_inv_h2)
         fb.dense(ti.i, m).place(self.sensor_support2)
         fb.dense(ti.ij, (scene.output.flush_samples, m)).place(self.sensor_buf)
+        self.launch_state = LaunchState(self.real, fb)    # advance(): steps in one launch
         self._tree = fb.finalize()
+        cfg = ti.lang.impl.current_cfg()
+        on_cpu = cfg.arch in (ti.x64, ti.arm64)
+        self.pool_threads = max(int(cfg.cpu_max_num_threads), 1)   # a compile-time constant of run_steps
+        if multistep is None:     # worth it when each thread has blocks enough and a CPU of its own
+            multistep = (self.n_fluid >= MULTISTEP_MIN_BLOCKS * self.blocks.pairs * self.pool_threads
+                         and self.pool_threads <= usable_cpus())
+        self.multistep = bool(multistep and on_cpu)
+        self.launch_state.skin2[None] = self.skin ** 2 if self.skin > 0.0 else 0.0
 
         self.prm.write(self.k)
         self.table.from_numpy(table.astype(self.np_real))
@@ -231,6 +253,9 @@ class Solver:
         self.launch = Launcher()
         self.use_graphs = use_graphs
         self._sequences: dict = {}
+        # advance(): after a launch in which a thread gave up waiting, one launch a step for
+        # this many steps, doubled at each such launch in a row
+        self._gave_up, self._one_step_until, self._backoff = 0, 0, BACKOFF_STEPS
 
     # ------------------------------------------------------------------ set-up
     def _load_initial(self, parts) -> None:
@@ -331,6 +356,43 @@ class Solver:
         if self.step_count == self.gate_stop_step:
             integrator.stop_gate(self)
         self._sort_due = self._moved_past_skin()
+
+    def advance(self, max_steps: int, sensor_slot: int = -1) -> int:
+        """Advance by up to ``max_steps`` steps, at least one; return how many were done.
+
+        On the CPU they run in one launch (``multistep.py``), which ends early after the step in
+        which a sort falls due (the next call sorts first). The sensors are sampled at the steps
+        that are multiples of ``sensors.interval``, into the buffer rows ``sensor_slot``,
+        ``sensor_slot + 1``, ... (none if ``sensor_slot < 0``; the caller leaves room for them).
+        The states are bit for bit those of as many calls of :meth:`step`. Elsewhere, or with
+        ``multistep=False``, one step."""
+        interval = self.scene.sensors.interval
+        if not self.multistep or self.step_count < self._one_step_until:
+            self.step(sensor_slot if sensor_slot >= 0 and self.step_count % interval == 0 else -1)
+            return 1
+        if not self.started:
+            self.start()                      # sorts, extrapolates the walls, the rates at t = 0
+            self.n_sorts += 1
+        elif self._sort_due:
+            self._replay(("sort",))
+            self.n_sorts += 1
+        n = max(1, min(int(max_steps), MAX_STEPS))
+        if self.gate_stop_step > self.step_count:
+            n = min(n, self.gate_stop_step - self.step_count)
+        run_steps(self, n, self.step_count, sensor_slot if self.n_sensors else -1)
+        done = int(self.launch_state.steps_done[None])
+        self.step_count += done
+        gave_up = int(self.launch_state.gave_up[None])
+        if gave_up > self._gave_up:                 # a thread waited in vain: the CPUs are shared
+            self._gave_up = gave_up
+            self._one_step_until = self.step_count + self._backoff
+            self._backoff = min(2 * self._backoff, MAX_BACKOFF_STEPS)
+        else:
+            self._backoff = BACKOFF_STEPS
+        if self.step_count == self.gate_stop_step:
+            integrator.stop_gate(self)
+        self._sort_due = self._moved_past_skin()
+        return done
 
     def _launch_parts(self, parts: tuple[str, ...], slot: int) -> None:
         """The launches of a step's ``parts`` (names of :meth:`step`), in order."""

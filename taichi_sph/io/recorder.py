@@ -87,6 +87,37 @@ class Recorder:
         self.slot += 1
         return self.slot - 1
 
+    def steps_free(self, limit: int) -> int:
+        """How many steps (1 to ``limit``) the solver may take from its current step, in one
+        :meth:`Solver.advance`, before the recorder needs the loop: the last of them may fill the
+        sensor buffer, and a frame may fall due only after the last."""
+        n0, room, k = self.solver.step_count, self.capacity - self.slot, 0
+        while k < max(limit, 1):
+            if k > 0 and self.frame_interval > 0 and frame_due(n0 + k, self.next_frame, self.frame_interval,
+                                                               self.solver.prm.dt):
+                break
+            k += 1
+            if self._sampled(n0 + k - 1):
+                room -= 1
+                if room <= 0:
+                    break
+        return k
+
+    def first_slot(self) -> int:
+        """The buffer row for the next sample, for :meth:`Solver.advance` (-1: no sensors)."""
+        return self.slot if self.solver.n_sensors else -1
+
+    def took_steps(self, first: int, end: int) -> None:
+        """The solver has done steps ``first`` .. ``end - 1`` (:meth:`Solver.advance`): note the
+        samples it put in the buffer."""
+        for m in range(first, end):
+            if self._sampled(m):
+                self.slot_steps.append(m)
+                self.slot += 1
+
+    def _sampled(self, step: int) -> bool:
+        return self.solver.n_sensors > 0 and step % self.interval == 0
+
     def flush_due(self) -> bool:
         """The device buffer of sensor samples is full: flush it before the next step."""
         return self.slot >= self.capacity

@@ -1,0 +1,187 @@
+"""Several time steps in one launch, on the CPU.
+
+Taichi 1.7.4's CPU threads sleep between two parallel launches, and the next launch wakes them
+(a condition variable). On the 2-core machine a wake costs a thread 0.1-0.5 ms before it runs
+(the guest packs woken threads onto a busy vCPU and halts the idle one), so a step of three
+launches (eq. (7) at the walls, the rates, the leapfrog) kept the two cores 172-182 % busy, and a
+test kernel of perfectly even work, one 3.5 ms launch after another, no more than 164-186 %.
+
+Here one launch runs up to ``MAX_STEPS`` steps. It is one task per thread, and each task goes
+through the steps' phases in order: the walls (eq. (7)), Shepard when due (eq. (6), then the walls
+again), the sensors when due (eq. (14)), the rates (eqs. (2), (3), (5)), the leapfrog (eqs.
+(8)-(12)), the gate when there is one. A phase's particles are handed out in blocks by an atomic
+counter; a thread that finds none left spins until a second counter says every block of the phase
+is done (the phase's barrier), and goes on to the next. Taichi's atomics are sequentially
+consistent, so what a block wrote before its "done" is seen by every thread that has passed the
+barrier.
+
+- **No deadlock, whatever the threads do.** A thread waits only for blocks that a running thread
+  has taken, and a block waits for nothing. A thread that starts late finds the earlier phases done
+  and joins the current one; one that never starts is not waited for. A thread that has waited
+  ``SPIN_LIMIT`` reads of the counter leaves the launch to the others (the thread it waits for has
+  lost its CPU, to another process say), and ``Solver.advance`` then goes back to one launch a step
+  for a while: there a waiting thread sleeps.
+- **It stops when a sort is due.** After each step's leapfrog every thread reads the same largest
+  move since the last sort (complete once the barrier is passed), so all stop after the same step
+  when it reaches the grid's skin; the solver sorts, and the next launch goes on.
+- **The same results.** The per-particle work is the same ``ti.func`` as in the one-launch-a-step
+  kernels, in the same order of phases and with the same neighbour order, so the states and sensors
+  are bit for bit those of :meth:`Solver.step` (tests/test_multistep.py).
+
+A GPU runs the kernels of a step as before: its threads cannot wait for one another across a
+launch.
+"""
+import taichi as ti
+
+from . import integrator, rates, sensors, walls
+
+# Steps a launch at most. A launch is cut short by a sort (every 5-10 steps of lobovsky_03 in
+# motion, fewer from rest), and the caller's events (frames, checks every 50 steps, a full sensor
+# buffer), so a larger cap buys little.
+MAX_STEPS = 32
+# Phases of a step at most: the walls, Shepard's two and the walls again, the sensors, the rates,
+# the leapfrog, the gate.
+PHASES_PER_STEP = 8
+SENSOR_BLOCK = 64             # sensors a block (a wall array may hold hundreds)
+# Reads of a barrier's counter before a waiting thread gives up and leaves the rest of the launch
+# to the others: about 2-3 ms on the 2-core machine, ten blocks of the rates or more. Waiting
+# that long, it waits for a thread that the machine has descheduled (for another process, say),
+# and spinning on would take that thread's CPU. The solver then runs one launch a step for a
+# while (``Solver.advance``).
+SPIN_LIMIT = 1 << 18
+
+
+@ti.data_oriented
+class LaunchState:
+    """The fields of a launch of several steps: each phase's block counter and done counter, each
+    step's largest squared move since the last sort, the steps done, and the skin^2 (f64, as
+    :meth:`Solver._moved_past_skin` compares)."""
+
+    def __init__(self, real, fb: ti.FieldsBuilder):
+        self.next_block = ti.field(ti.i32)
+        self.blocks_done = ti.field(ti.i32)
+        fb.dense(ti.i, MAX_STEPS * PHASES_PER_STEP).place(self.next_block, self.blocks_done)
+        self.moved2 = ti.field(real)
+        fb.dense(ti.i, MAX_STEPS).place(self.moved2)
+        self.steps_done = ti.field(ti.i32)
+        self.gave_up = ti.field(ti.i32)            # threads that left a launch, since the start
+        self.skin2 = ti.field(ti.f64)
+        fb.place(self.steps_done, self.gave_up, self.skin2)
+
+
+@ti.func
+def _phase(s: ti.template(), q, n, size: ti.template(), body: ti.template(), arg):
+    """Phase q: ``body(s, lo, hi, arg)`` for the blocks [lo, hi) of range(n), ``size`` items each,
+    every block by whichever thread takes it first; returns q + 1 once every block is done, or -1
+    if this thread gave up waiting (and does nothing more in this launch); nothing for q < 0."""
+    ls = s.launch_state
+    out = -1
+    if q >= 0:
+        nb = (n + size - 1) // size
+        while True:
+            b = ti.atomic_add(ls.next_block[q], 1)
+            if b >= nb:
+                break
+            body(s, b * size, ti.min(b * size + size, n), arg)
+            ti.atomic_add(ls.blocks_done[q], 1)
+        waits = 0
+        while ti.atomic_or(ls.blocks_done[q], 0) < nb and waits < SPIN_LIMIT:   # an atomic read: the barrier
+            waits += 1
+        if waits < SPIN_LIMIT:
+            out = q + 1
+        else:
+            ti.atomic_add(ls.gave_up[None], 1)
+    return out
+
+
+@ti.func
+def _walls(s: ti.template(), lo, hi, arg):
+    for t in range(lo, hi):
+        walls.extrapolate_one(s, t)
+
+
+@ti.func
+def _shepard_density(s: ti.template(), lo, hi, arg):
+    for t in range(lo, hi):
+        rates.shepard_one(s, t)
+
+
+@ti.func
+def _apply_shepard(s: ti.template(), lo, hi, arg):
+    for t in range(lo, hi):
+        rates.apply_shepard_one(s, t)
+
+
+@ti.func
+def _sensors(s: ti.template(), lo, hi, slot):
+    for m in range(lo, hi):
+        sensors.sample_one(s, m, slot)
+
+
+@ti.func
+def _rates(s: ti.template(), lo, hi, arg):
+    for t in range(lo, hi):
+        rates.fluid_rates_one(s, t)
+
+
+@ti.func
+def _leapfrog(s: ti.template(), lo, hi, j):
+    ti.atomic_max(s.launch_state.moved2[j], integrator.leapfrog_block(s, lo, hi))   # one atomic a block
+
+
+@ti.func
+def _gate(s: ti.template(), lo, hi, j):
+    m = 0.0
+    for i in range(lo, hi):
+        m = ti.max(m, integrator.gate_move(s, i))
+    if m > 0.0:
+        ti.atomic_max(s.launch_state.moved2[j], m)
+
+
+@ti.kernel
+def run_steps(s: ti.template(), n_steps: ti.i32, step0: ti.i32, slot0: ti.i32):
+    """Steps step0 .. step0 + n_steps - 1, or fewer: the launch ends after the step in which a
+    particle has moved a skin since the last sort. The sensors are sampled at the steps that are
+    multiples of ``sensors.interval`` into the buffer rows slot0, slot0 + 1, ... (none if slot0 < 0).
+    ``s.launch_state.steps_done`` and ``s.displacement2`` say how many steps ran and the last
+    step's largest move."""
+    ls = s.launch_state
+    ti.loop_config(serialize=True)
+    for q in range(MAX_STEPS * PHASES_PER_STEP):
+        ls.next_block[q] = 0
+        ls.blocks_done[q] = 0
+        if q < MAX_STEPS:
+            ls.moved2[q] = 0.0
+    shepard = ti.static(s.scene.numerics.shepard_interval)
+    interval = ti.static(s.scene.sensors.interval)
+    P, B = ti.static(s.blocks.pairs, s.blocks.stream)
+    ti.loop_config(block_dim=1)
+    for task in range(s.pool_threads):
+        q, j, slot = 0, 0, slot0
+        while j < n_steps and q >= 0:
+            n = step0 + j
+            passes = 1                    # the walls; with Shepard due, Shepard and the walls again
+            if ti.static(shepard > 0):
+                if n > 0 and n % shepard == 0:
+                    passes = 2
+            for k in range(passes):       # a loop, so that the walls' sums are compiled once
+                if k == 1:
+                    q = _phase(s, q, s.n_fluid_listed[None], P, _shepard_density, 0)
+                    q = _phase(s, q, s.n_fluid_listed[None], B, _apply_shepard, 0)
+                q = _phase(s, q, s.n_wet[None], P, _walls, 0)
+            if ti.static(s.n_sensors > 0):
+                if slot >= 0 and n % interval == 0:
+                    q = _phase(s, q, s.n_sensors, SENSOR_BLOCK, _sensors, slot)
+                    slot += 1
+            q = _phase(s, q, s.n_fluid_listed[None], P, _rates, 0)
+            q = _phase(s, q, s.n_fluid_listed[None], B, _leapfrog, j)
+            if ti.static(s.has_gate):
+                q = _phase(s, q, s.ps.n, B, _gate, j)
+            j += 1
+            if ti.cast(ls.moved2[j - 1], ti.f64) >= ls.skin2[None]:     # a sort is due
+                break
+        if q >= 0:                        # every thread that saw the launch through: the same j
+            ls.steps_done[None] = j
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        s.displacement2[None] = ls.moved2[ls.steps_done[None] - 1]

@@ -1,0 +1,118 @@
+"""Several steps in one launch on the CPU (core/multistep.py): bit for bit the steps one launch
+each, whatever the launches' lengths, the threads that come, or the scene (Shepard, sensors,
+sorts within, a gate); and the same run files from ``simulate``, across a stop and a resume."""
+import numpy as np
+import pytest
+
+from taichi_sph.config import loads_scene
+
+# a sensor in the column, so that every sample is a new reading
+SENSOR = '\n[[sensors.points]]\nname = "in"\nwall = "left"\nheight = 0.05\n'
+LENGTHS = (32, 7, 1, 13, 3)          # what advance() is asked for, in turn
+
+
+def _by_steps(solver, n):
+    """n steps one launch each, the sensors every interval steps into rows 0, 1, ..."""
+    interval, slot = solver.scene.sensors.interval, 0
+    for _ in range(n):
+        take = solver.step_count % interval == 0
+        solver.step(slot if take else -1)
+        slot += take
+    return slot
+
+
+def _by_launches(solver, n):
+    """n steps through advance(), asked for LENGTHS in turn; the rows and the calls it took."""
+    interval, slot, calls, end = solver.scene.sensors.interval, 0, 0, solver.step_count + n
+    while solver.step_count < end:
+        first = solver.step_count
+        solver.advance(min(LENGTHS[calls % len(LENGTHS)], end - first), slot)
+        slot += sum(1 for m in range(first, solver.step_count) if m % interval == 0)
+        calls += 1
+    return slot, calls
+
+
+def _assert_same(a, b, rows):
+    sa, sb = a.state_numpy(), b.state_numpy()
+    for key in sa:
+        np.testing.assert_array_equal(sa[key], sb[key], err_msg=key)
+    if a.n_sensors:
+        np.testing.assert_array_equal(a.read_sensor_buffer(rows), b.read_sensor_buffer(rows))
+    assert a.n_sorts == b.n_sorts and a.step_count == b.step_count
+
+
+def _compare(scene, n, **kw):
+    from taichi_sph.core.solver import Solver
+    a, b = Solver(scene, multistep=False), Solver(scene, multistep=True, **kw)
+    assert not a.multistep and b.multistep
+    rows = _by_steps(a, n)
+    rows_b, calls = _by_launches(b, n)
+    assert rows_b == rows
+    _assert_same(a, b, rows)
+    return a, b, calls
+
+
+def test_steps_in_one_launch_are_bit_for_bit_the_steps_one_by_one(ti_cpu, configs_dir):
+    """600 steps of a coarse Lobovsky tank in motion: sorts fall due inside launches (which end
+    there), Shepard runs every 30 steps, the sensors every 5. Also with more tasks than the pool
+    has threads: those start only when a thread is free and find the phases before them done, so
+    the launch neither hangs nor changes a bit."""
+    from taichi_sph.core.solver import Solver
+    scene = loads_scene((configs_dir / "lobovsky_03.toml").read_text() + SENSOR,
+                        ["numerics.dx=0.02", "time.t_end=0.5"])
+    a, b, c = Solver(scene, multistep=False), Solver(scene, multistep=True), Solver(scene, multistep=True)
+    c.pool_threads = 5                                  # before run_steps compiles for this solver
+    assert not a.multistep and b.multistep and b.pool_threads < 5
+    rows = _by_steps(a, 600)
+    for other in (b, c):
+        got, calls = _by_launches(other, 600)
+        assert got == rows and calls < 600 / 2          # several steps a launch
+        _assert_same(a, other, rows)
+    assert a.n_sorts > 10 and b.launch_state.gave_up[None] >= 0
+    shown = a.read_sensor_buffer(rows)
+    assert (shown[1:] != shown[:-1]).any(axis=1).all()  # each sample went to its own row
+
+
+def test_a_gate_that_stops_inside_the_launches_is_unchanged(ti_cpu):
+    """The gate's dummy particles move inside a launch, which ends at the step the gate stops."""
+    gate = loads_scene('name = "gate"\n[numerics]\ndx = 0.02\n[time]\nt_end = 0.2\n[gate]\nspeed = 3.0\n'
+                       + SENSOR)
+    a, b, _ = _compare(gate, 600)
+    assert a.has_gate and 0 < a.gate_stop_step < 600
+
+
+def test_simulate_writes_the_same_run_whether_steps_share_a_launch(ti_cpu, configs_dir, tmp_path, monkeypatch):
+    """The whole loop (frames, sensor flushes, checks, a stop and a resume) with several steps a
+    launch gives the run file of one launch a step."""
+    from test_resilience import assert_prefix, contents
+
+    from taichi_sph import simulate
+    from taichi_sph.config import load_scene
+    from taichi_sph.core import solver as solver_mod
+    sets = ["numerics.dx=0.02", "time.t_end=0.1", "output.flush_samples=8", "output.frame_interval=0.01",
+            "output.progress=false"]
+    scene = load_scene(configs_dir / "lobovsky_03.toml", sets)
+    monkeypatch.setattr(solver_mod, "MULTISTEP_MIN_BLOCKS", 10 ** 9)        # never
+    simulate.run(scene, tmp_path / "one")
+    monkeypatch.setattr(solver_mod, "MULTISTEP_MIN_BLOCKS", 0)              # always
+    s = simulate.run(scene, tmp_path / "several", stop_after_steps=333)
+    assert s.status == "interrupted" and s.steps == 333
+    simulate.run(scene, tmp_path / "several", resume=True)
+    ref, got = contents(tmp_path / "one" / "run.h5"), contents(tmp_path / "several" / "run.h5")
+    assert len(ref["time"]) > 50 and len(ref["frame_step"]) == 11
+    assert len(got["time"]) == len(ref["time"]) and len(got["frame_step"]) == len(ref["frame_step"])
+    assert_prefix(got, ref)
+
+
+def test_small_scenes_and_more_threads_than_cores_keep_one_launch_a_step(ti_cpu, configs_dir, monkeypatch):
+    """By default several steps share a launch only where each thread has blocks enough to do and
+    a CPU of its own: a waiting thread spins, and would take the CPU of the thread it waits for."""
+    from taichi_sph.core import solver as solver_mod
+    small = loads_scene((configs_dir / "lobovsky_03.toml").read_text(), ["numerics.dx=0.02"])
+    s = solver_mod.Solver(small)
+    assert s.n_fluid < solver_mod.MULTISTEP_MIN_BLOCKS * s.blocks.pairs * s.pool_threads and not s.multistep
+    assert s.advance(10) == 1                           # one step a call
+    monkeypatch.setattr(solver_mod, "MULTISTEP_MIN_BLOCKS", 0)
+    assert solver_mod.Solver(small).multistep
+    monkeypatch.setattr(solver_mod, "usable_cpus", lambda: 1)
+    assert not solver_mod.Solver(small).multistep
