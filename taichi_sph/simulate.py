@@ -481,6 +481,7 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
         try:
             if not solver.started:
                 solver.start()
+            solver.compile_step()
             last_good = _LastGood(solver)
             _check(solver, scene)                      # the initial (or resumed) state
             last_good.take(solver)

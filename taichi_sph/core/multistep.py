@@ -152,6 +152,8 @@ def run_steps(s: ti.template(), n_steps: ti.i32, step0: ti.i32, slot0: ti.i32):
         ls.blocks_done[q] = 0
         if q < MAX_STEPS:
             ls.moved2[q] = 0.0
+        if q == 0:
+            ls.steps_done[None] = 0
     shepard = ti.static(s.scene.numerics.shepard_interval)
     interval = ti.static(s.scene.sensors.interval)
     P, B = ti.static(s.blocks.pairs, s.blocks.stream)
@@ -184,4 +186,5 @@ def run_steps(s: ti.template(), n_steps: ti.i32, step0: ti.i32, slot0: ti.i32):
             ls.steps_done[None] = j
     ti.loop_config(serialize=True)
     for _ in range(1):
-        s.displacement2[None] = ls.moved2[ls.steps_done[None] - 1]
+        if ls.steps_done[None] > 0:       # (no steps: a launch that only compiles the kernel)
+            s.displacement2[None] = ls.moved2[ls.steps_done[None] - 1]

@@ -394,6 +394,12 @@ class Solver:
         self._sort_due = self._moved_past_skin()
         return done
 
+    def compile_step(self) -> None:
+        """Compile the launch of :meth:`advance` now, so that a run's first step does not wait for
+        it (it runs no step)."""
+        if self.multistep:
+            run_steps(self, 0, self.step_count, -1)
+
     def _launch_parts(self, parts: tuple[str, ...], slot: int) -> None:
         """The launches of a step's ``parts`` (names of :meth:`step`), in order."""
         for part in parts:
