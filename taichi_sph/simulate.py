@@ -540,7 +540,9 @@ def run(scene: Scene, out_dir: Path | None = None, arch: str = "cpu", threads: i
             rec.checkpoint(wall)
         writer.set_attrs(steps=solver.step_count, wall_time_s=wall, status=status, message=message,
                          record_time_s=spent["record"], check_time_s=spent["check"], cpu_time_s=cpu,
-                         host_steal=-1.0 if steal is None else steal, threads=int(info.get("threads") or 0))
+                         host_steal=-1.0 if steal is None else steal, threads=int(info.get("threads") or 0),
+                         launches=solver.n_launches, multistep=int(solver.multistep),
+                         waits_given_up=solver.waits_given_up)
         writer.close(trim=status != "interrupted")
     except OSError as exc:
         _close_quietly(writer, status="failed", message=f"writing the output failed: {exc}")

@@ -102,6 +102,11 @@ def test_simulate_writes_the_same_run_whether_steps_share_a_launch(ti_cpu, confi
     assert len(ref["time"]) > 50 and len(ref["frame_step"]) == 11
     assert len(got["time"]) == len(ref["time"]) and len(got["frame_step"]) == len(ref["frame_step"])
     assert_prefix(got, ref)
+    import h5py
+    with h5py.File(tmp_path / "one" / "run.h5", "r") as one, h5py.File(tmp_path / "several" / "run.h5", "r") as two:
+        assert one.attrs["multistep"] == 0 and one.attrs["launches"] == one.attrs["steps"]
+        assert two.attrs["multistep"] == 1 and two.attrs["waits_given_up"] >= 0
+        assert two.attrs["launches"] < (two.attrs["steps"] - 333) / 2      # the resumed session's
 
 
 def test_small_scenes_and_more_threads_than_cores_keep_one_launch_a_step(ti_cpu, configs_dir, monkeypatch):

@@ -34,6 +34,7 @@ def test_benchmark_reports_every_figure_from_a_frame_in_motion(small_run):
     assert r["start_time_s"] == pytest.approx(0.04, abs=0.011)
     assert r["n_fluid"] > 0 and r["n_wall"] > 0 and r["mean_neighbours"] > 15
     assert r["stable"] and r["graphs"] and r["threads"] == 2
+    assert not r["multistep"] and r["steps_per_launch"] == 1       # too small to share a launch
     assert r["blocks"] == {"stream": 2048, "pairs": 512}           # loops.loop_blocks on the CPU
     assert r["steps"] == 20 and len(r["chunk_step_ms"]) == 5
     assert sum(r["kernel_share"].values()) == pytest.approx(1.0)
@@ -54,8 +55,8 @@ def test_the_hosts_steal_is_its_share_of_the_machines_cpu_time():
 
 
 def test_benchmark_without_skin_sorts_every_step_in_the_blocks_asked_for():
-    r = _bench("--skin", "0", "--no-graphs", "--blocks", "5/3")
-    assert r["sorts"] == 20 and not r["graphs"] and r["skin_h"] == 0
+    r = _bench("--skin", "0", "--no-graphs", "--blocks", "5/3", "--one-step-launches")
+    assert r["sorts"] == 20 and not r["graphs"] and r["skin_h"] == 0 and not r["multistep"]
     assert r["blocks"] == {"stream": 5, "pairs": 3} and r["stable"]
 
 

@@ -3,14 +3,16 @@
     python tools/benchmark.py [--config configs/lobovsky_03.toml] [--arch cpu|cuda|vulkan|metal|gpu]
                               [--steps N] [--set KEY=VALUE ...] [--threads N] [--json FILE]
                               [--from-run RUN.h5 --at SECONDS] [--skin S] [--no-graphs]
-                              [--blocks STREAM/PAIRS]
+                              [--blocks STREAM/PAIRS] [--one-step-launches]
     python tools/benchmark.py --scaling 1 2 4     # dx, dx/2, dx/4: 4x and 16x the particles
 
 From rest the particles barely move, so the neighbour grid is hardly ever re-sorted; a
 benchmark of a flow in motion starts from a saved frame with ``--from-run RUN.h5 --at 0.45``
 (the run of the same scene; the half-step values are taken equal to the frame's).
 
-Compilation and a warm-up come first and are reported apart; ``ti.sync()`` is called before
+The steps run as ``simulate`` runs them (``Solver.advance``: on the CPU several steps a launch,
+``--one-step-launches`` for one launch a step). Compilation and a warm-up come first and are
+reported apart; ``ti.sync()`` is called before
 every clock read. Prints backend, precision, particle counts, mean neighbours, wall seconds,
 particle-steps per second (all particles, and fluid particles only), pair interactions per
 second, the share of time per kernel, the peak memory, and on Linux the share of the machine's
@@ -108,7 +110,7 @@ def _blocks(text: str) -> tuple[int, int]:
 
 def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads: int | None,
               from_run: Path | None = None, at: float = 0.0, skin: float | None = None,
-              graphs: bool = True, blocks: tuple[int, int] | None = None) -> dict:
+              graphs: bool = True, blocks: tuple[int, int] | None = None, multistep: bool | None = None) -> dict:
     from taichi_sph.core import backend
     from taichi_sph.config import load_scene
 
@@ -122,32 +124,40 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
     chosen = loop_blocks()
     if blocks:                                 # (stream, pairs): particles a block, one block a task
         chosen = Blocks(*blocks, chosen.tasks)
-    solver = Solver(scene, use_graphs=graphs, skin=skin, blocks=chosen)
+    solver = Solver(scene, use_graphs=graphs, skin=skin, blocks=chosen, multistep=multistep)
     start_time = load_frame(solver, from_run, at) if from_run else 0.0
     solver.start()
     for k in range(5):                         # compiles every kernel of a step
         solver.step(0 if k == 0 else -1)
+    solver.compile_step()
     solver.shepard()
     _sync()
     compile_s = time.perf_counter() - t0
-    for k in range(20):                        # warm-up
-        solver.step(0 if k % 5 == 0 else -1)
-    _sync()
     interval = scene.sensors.interval
-    sorts0 = solver.n_sorts
+
+    def advance(n):
+        """n steps as simulate runs them (Solver.advance: several a launch on the CPU), the
+        sensors every ``interval`` steps, into the buffer's first rows."""
+        end, room = solver.step_count + n, scene.output.flush_samples * interval
+        while solver.step_count < end:
+            solver.advance(min(end - solver.step_count, room), 0)
+
+    advance(20)                                # warm-up
+    _sync()
+    sorts0, launches0 = solver.n_sorts, solver.n_launches
     chunk_s = []
     ticks0 = cpu_ticks()
     t0, c0 = time.perf_counter(), time.process_time()
     for c in range(CHUNKS):
         _sync()
         tc = time.perf_counter()
-        for k in range(c * steps // CHUNKS, (c + 1) * steps // CHUNKS):
-            solver.step(0 if k % interval == 0 else -1)
+        advance((c + 1) * steps // CHUNKS - c * steps // CHUNKS)
         _sync()
         chunk_s.append((time.perf_counter() - tc) / ((c + 1) * steps // CHUNKS - c * steps // CHUNKS))
     wall = time.perf_counter() - t0
     steal = steal_share(ticks0, cpu_ticks())
     sorts = solver.n_sorts - sorts0
+    launches = solver.n_launches - launches0
     step_s = statistics.median(chunk_s)        # the headline: the median chunk's seconds per step
     cpu = time.process_time() - c0       # CPU seconds of all threads: what other jobs cannot inflate
     n_rep = max(10, min(200, steps // 5))
@@ -182,6 +192,7 @@ def benchmark(config: str, arch: str, steps: int, overrides: list[str], threads:
         "precision": scene.numerics.precision, "n_fluid": solver.n_fluid, "n_wall": solver.n_wall,
         "mean_neighbours": neigh, "steps": steps, "wall_s": wall, "compile_s": compile_s,
         "start_time_s": start_time, "skin_h": skin, "graphs": solver.use_graphs, "sorts": sorts,
+        "multistep": solver.multistep, "steps_per_launch": steps / max(launches, 1),
         "blocks": {"stream": solver.blocks.stream, "pairs": solver.blocks.pairs},
         "step_ms": step_s * 1e3, "mean_step_ms": wall / steps * 1e3,
         "chunk_step_ms": [c * 1e3 for c in chunk_s], "sort_ms": per_sort * 1e3,
@@ -212,7 +223,9 @@ def report(r: dict) -> str:
         f"{min(r['chunk_step_ms']):.2f}-{max(r['chunk_step_ms']):.2f}; mean {r['mean_step_ms']:.2f}); "
         f"compile + set-up {r['compile_s']:.1f} s",
         f"neighbour grid re-sorted {r['sorts']} times (skin {r['skin_h']:g} h); "
-        f"compute graphs {'on' if r['graphs'] else 'off'}; particle blocks {r['blocks']['stream']} (cheap loops) / "
+        + (f"{r['steps_per_launch']:.1f} steps a launch (Solver.advance); " if r.get("multistep") else
+           "one launch a step; ")
+        + f"compute graphs {'on' if r['graphs'] else 'off'}; particle blocks {r['blocks']['stream']} (cheap loops) / "
         f"{r['blocks']['pairs']} (neighbour sums)",
         f"CPU time {r['cpu_s']:.2f} s ({r['cpu_ms_per_step']:.2f} ms/step over all threads): "
         f"{r['fluid_particle_steps_per_cpu_s'] / 1e6:.2f} M fluid-particle-steps per CPU second"
@@ -246,6 +259,8 @@ def main(argv=None) -> int:
     p.add_argument("--at", type=float, default=0.0, help="time of that frame, s")
     p.add_argument("--skin", type=float, default=None, help="neighbour-grid skin, x h (0: sort every step)")
     p.add_argument("--no-graphs", action="store_true", help="launch kernels one by one")
+    p.add_argument("--one-step-launches", action="store_true",
+                   help="one launch a step on the CPU too, not several (Solver(multistep=False), for A/B)")
     p.add_argument("--blocks", metavar="STREAM/PAIRS", type=_blocks, help="particles a block in the cheap loops and in the "
                    "neighbour sums (default loops.loop_blocks(): 2048/512 on the CPU, 1/1 on a GPU)")
     p.add_argument("--scaling", type=float, nargs="*", metavar="REFINE",
@@ -275,7 +290,7 @@ def main(argv=None) -> int:
             a.json.write_text(json.dumps(rows, indent=2))
         return 0
     r = benchmark(a.config, a.arch, a.steps, a.overrides, threads, a.from_run, a.at, a.skin,
-                  not a.no_graphs, a.blocks)
+                  not a.no_graphs, a.blocks, False if a.one_step_launches else None)
     if a.json:
         text = json.dumps(r, indent=2)
         if str(a.json) == "/dev/stdout":

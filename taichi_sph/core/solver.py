@@ -256,6 +256,7 @@ class Solver:
         # advance(): after a launch in which a thread gave up waiting, one launch a step for
         # this many steps, doubled at each such launch in a row
         self._gave_up, self._one_step_until, self._backoff = 0, 0, BACKOFF_STEPS
+        self.n_launches = 0                   # calls of advance(): launches of one or more steps
 
     # ------------------------------------------------------------------ set-up
     def _load_initial(self, parts) -> None:
@@ -367,6 +368,7 @@ class Solver:
         The states are bit for bit those of as many calls of :meth:`step`. Elsewhere, or with
         ``multistep=False``, one step."""
         interval = self.scene.sensors.interval
+        self.n_launches += 1
         if not self.multistep or self.step_count < self._one_step_until:
             self.step(sensor_slot if sensor_slot >= 0 and self.step_count % interval == 0 else -1)
             return 1
@@ -393,6 +395,11 @@ class Solver:
             integrator.stop_gate(self)
         self._sort_due = self._moved_past_skin()
         return done
+
+    @property
+    def waits_given_up(self) -> int:
+        """Threads that gave up waiting in a launch of several steps (``multistep.SPIN_LIMIT``)."""
+        return self._gave_up
 
     def compile_step(self) -> None:
         """Compile the launch of :meth:`advance` now, so that a run's first step does not wait for

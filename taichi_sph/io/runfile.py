@@ -8,7 +8,9 @@ root attributes
     taichi_version, steps, wall_time_s, t_end, dt, status ("running", "finished",
     "interrupted", "unstable"), and anything else the writer is given; the step loop adds
     cpu_time_s, record_time_s, check_time_s, threads and host_steal (the share of the machine's
-    CPU time the hypervisor gave to others during the last session's loop; -1 where unknown).
+    CPU time the hypervisor gave to others during the last session's loop; -1 where unknown),
+    launches, multistep (1: several steps a launch on the CPU) and waits_given_up (the threads
+    that gave up waiting for another in such a launch) of the last session.
 Every series below has n (or k) complete rows, n = /sensors/count (k = /frames/count); a
 file whose run did not end (killed or interrupted) may hold more, preallocated, rows, which
 the reader ignores.
