@@ -1,10 +1,11 @@
 """Several time steps in one launch, on the CPU.
 
 Taichi 1.7.4's CPU threads sleep between two parallel launches, and the next launch wakes them
-(a condition variable). On the 2-core machine a wake costs a thread 0.1-0.5 ms before it runs
-(the guest packs woken threads onto a busy vCPU and halts the idle one), so a step of three
+(a condition variable). On the 2-core machine each pool thread then waited about 0.5 ms a step
+to run (the guest packs woken threads onto a busy vCPU and halts an idle one), so a step of three
 launches (eq. (7) at the walls, the rates, the leapfrog) kept the two cores 172-182 % busy, and a
-test kernel of perfectly even work, one 3.5 ms launch after another, no more than 164-186 %.
+test kernel of perfectly even work, one 3.5 ms launch after another, 164-184 %
+(renders/benchmark/REPORT.md, "Several steps in one launch").
 
 Here one launch runs up to ``MAX_STEPS`` steps. It is one task per thread, and each task goes
 through the steps' phases in order: the walls (eq. (7)), Shepard when due (eq. (6), then the walls
@@ -44,7 +45,8 @@ MAX_STEPS = 32
 PHASES_PER_STEP = 8
 SENSOR_BLOCK = 64             # sensors a block (a wall array may hold hundreds)
 # Reads of a barrier's counter before a waiting thread gives up and leaves the rest of the launch
-# to the others: about 2-3 ms on the 2-core machine, ten blocks of the rates or more. Waiting
+# to the others: about 5 ms on the 2-core machine (21 ns a read), some twenty blocks of the rates
+# (2^12 was too few: under a busy host a thread gave up in every launch). Waiting
 # that long, it waits for a thread that the machine has descheduled (for another process, say),
 # and spinning on would take that thread's CPU. The solver then runs one launch a step for a
 # while (``Solver.advance``).
