@@ -79,14 +79,6 @@ class Recorder:
         self.run_id = ""
 
     # ----------------------------------------------------------------- per step
-    def sensor_slot(self) -> int:
-        """The buffer slot for this step's sample, or -1 when this step is not sampled."""
-        if self.solver.n_sensors == 0 or self.solver.step_count % self.interval:
-            return -1
-        self.slot_steps.append(self.solver.step_count)
-        self.slot += 1
-        return self.slot - 1
-
     def steps_free(self, limit: int) -> int:
         """How many steps (1 to ``limit``) the solver may take from its current step, in one
         :meth:`Solver.advance`, before the recorder needs the loop: the last of them may fill the
@@ -121,10 +113,6 @@ class Recorder:
     def flush_due(self) -> bool:
         """The device buffer of sensor samples is full: flush it before the next step."""
         return self.slot >= self.capacity
-
-    def after_step(self) -> None:
-        if self.flush_due():
-            self.flush_sensors()
 
     def frame_due(self) -> bool:
         if self.frame_interval <= 0:
