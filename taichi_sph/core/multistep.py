@@ -72,7 +72,7 @@ class LaunchState:
 
 
 @ti.func
-def _phase(s: ti.template(), q, n, size: ti.template(), body: ti.template(), arg):
+def _phase(s: ti.template(), q, n, size: ti.template(), body: ti.template(), arg: ti.template()):
     """Phase q: ``body(s, lo, hi, arg)`` for the blocks [lo, hi) of range(n), ``size`` items each,
     every block by whichever thread takes it first; returns q + 1 once every block is done, or -1
     if this thread gave up waiting (and does nothing more in this launch); nothing for q < 0."""
@@ -97,33 +97,16 @@ def _phase(s: ti.template(), q, n, size: ti.template(), body: ti.template(), arg
 
 
 @ti.func
-def _walls(s: ti.template(), lo, hi, arg):
+def _each(s: ti.template(), lo, hi, one: ti.template()):
+    """``one(s, t)`` for t in [lo, hi): a block of a phase whose work is per item."""
     for t in range(lo, hi):
-        walls.extrapolate_one(s, t)
-
-
-@ti.func
-def _shepard_density(s: ti.template(), lo, hi, arg):
-    for t in range(lo, hi):
-        rates.shepard_one(s, t)
-
-
-@ti.func
-def _apply_shepard(s: ti.template(), lo, hi, arg):
-    for t in range(lo, hi):
-        rates.apply_shepard_one(s, t)
+        one(s, t)
 
 
 @ti.func
 def _sensors(s: ti.template(), lo, hi, slot):
     for m in range(lo, hi):
         sensors.sample_one(s, m, slot)
-
-
-@ti.func
-def _rates(s: ti.template(), lo, hi, arg):
-    for t in range(lo, hi):
-        rates.fluid_rates_one(s, t)
 
 
 @ti.func
@@ -170,14 +153,14 @@ def run_steps(s: ti.template(), n_steps: ti.i32, step0: ti.i32, slot0: ti.i32):
                     passes = 2
             for k in range(passes):       # a loop, so that the walls' sums are compiled once
                 if k == 1:
-                    q = _phase(s, q, s.n_fluid_listed[None], P, _shepard_density, 0)
-                    q = _phase(s, q, s.n_fluid_listed[None], B, _apply_shepard, 0)
-                q = _phase(s, q, s.n_wet[None], P, _walls, 0)
+                    q = _phase(s, q, s.n_fluid_listed[None], P, _each, rates.shepard_one)
+                    q = _phase(s, q, s.n_fluid_listed[None], B, _each, rates.apply_shepard_one)
+                q = _phase(s, q, s.n_wet[None], P, _each, walls.extrapolate_one)
             if ti.static(s.n_sensors > 0):
                 if slot >= 0 and n % interval == 0:
                     q = _phase(s, q, s.n_sensors, SENSOR_BLOCK, _sensors, slot)
                     slot += 1
-            q = _phase(s, q, s.n_fluid_listed[None], P, _rates, 0)
+            q = _phase(s, q, s.n_fluid_listed[None], P, _each, rates.fluid_rates_one)
             q = _phase(s, q, s.n_fluid_listed[None], B, _leapfrog, j)
             if ti.static(s.has_gate):
                 q = _phase(s, q, s.ps.n, B, _gate, j)
