@@ -92,6 +92,8 @@ def test_sensors_on_a_missing_wall_are_left_out_with_a_warning():
     (BASE.replace('height = 0.003', 'height = 0.003\ncolour = "red"'), [], "sensors.points[0].colour"),
     (BASE.replace('name = "wall"', 'name = "P1"'), [], "P1"),
     (BASE, ["numerics"], "numerics"),
+    (BASE, ['column.velocity_x="fast"'], "column.velocity_x"),
+    (BASE, ["column.velocity_x=inf"], "column.velocity_x"),
     ("name = \"t\"\n[tank\n", [], "TOML"),
 ])
 def test_bad_input_is_rejected_with_the_key_named(text, overrides, key):
@@ -121,6 +123,23 @@ def test_jitter_and_seed_give_reproducible_realisations():
         loads_scene(base, ["numerics.jitter=0.3"])
     with pytest.raises(ConfigError, match="numerics.seed"):
         loads_scene(base, ["numerics.seed=1.5"])
+
+
+def test_a_moving_column_starts_at_its_speed_and_sets_the_sound_speed():
+    """column.velocity_x: every fluid particle starts at that speed along x; c0 is
+    sound_speed_factor times the larger of the front speed sqrt(2 g y0) and that speed; a column
+    at rest resolves without the key (earlier run files keep their scene)."""
+    import numpy as np
+    base = 'name = "j"\n[numerics]\ndx = 0.02\n'
+    rest = loads_scene(base)
+    assert build_particles(rest).fluid_v is None and "velocity_x" not in rest.to_toml()
+    slow, fast = (loads_scene(base, [f"column.velocity_x={u}"]) for u in (0.5, 30.0))
+    front = math.sqrt(2 * 9.81 * rest.column.height)
+    assert slow.derived().c0 == pytest.approx(rest.derived().c0) == pytest.approx(10 * front)
+    assert fast.derived().c0 == pytest.approx(10 * 30.0)
+    v = build_particles(fast).fluid_v
+    np.testing.assert_array_equal(v, np.tile([30.0, 0.0], (len(v), 1)))
+    assert loads_scene(fast.to_toml()).column.velocity_x == 30.0
 
 
 # ----------------------------------------------------------------------------- hostile input

@@ -15,9 +15,10 @@ def test_the_quick_report_has_every_item_and_its_figures(ti_cpu, tmp_path, capsy
     assert main(["--quick", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "report")]) == 0
     out = tmp_path / "report"
     text = (out / "REPORT.md").read_text()
-    for png in ("energy.png", "energy_drift.png", "standing_wave.png", "film.png"):
+    for png in ("energy.png", "energy_drift.png", "standing_wave.png", "film.png", "jet.png"):
         assert (out / png).stat().st_size > 5_000 and f"({png})" in text
-    for heading in ("## 1. The energy budget", "## 2. A standing wave", "## 3. A film on a dry wall"):
+    for heading in ("## 1. The energy budget", "## 2. A standing wave", "## 3. A film on a dry wall",
+                    "## 4. A planar jet on a wall"):
         assert heading in text
     row = next(line for line in text.splitlines() if line.startswith("| 20 | 450 |"))
     drift = float(re.findall(r"([-+]\d+\.\d+) %", row)[0])
@@ -26,6 +27,11 @@ def test_the_quick_report_has_every_item_and_its_figures(ti_cpu, tmp_path, capsy
     wave = next(line for line in text.splitlines() if line.startswith("| 20 | 300 |"))
     assert abs(float(re.findall(r"([-+]\d+\.\d+) %", wave)[0])) < 3.0
     assert "| droplet 1 particle, right | 1 | 0.899" in text  # the film as shipped, bit for bit on the CPU
+    # the jet 4 dx thick at dx = 10 mm: the wall force of eq. (16) against the steady momentum balance
+    jet = next(line for line in text.splitlines() if line.startswith("| 4 | shipped |"))
+    f_theory, _, speed, _, p_corner = (float(v) for v in jet.split("|")[3:8])
+    assert 0.85 < f_theory < 1.1 and 0.8 < p_corner < 1.2, jet
+    assert 0.8 < speed < 1.0                                  # the layer slows on the bed (wall viscosity)
     # a second call reuses the runs (the same scene and code)
     capsys.readouterr()
     assert main(["--quick", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "again"),

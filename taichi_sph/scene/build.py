@@ -132,7 +132,12 @@ def build_particles(scene: Scene) -> Particles:
         sides = np.concatenate([sides, np.full(len(gx), WALL_SIDES["gate"])])
         wall_v = np.zeros_like(wall_x)
         wall_v[-len(gx):, 1] = gate_motion(scene, 0.0)[1]          # 0 for a gate that starts from rest
-    return Particles(fluid_x=fx, fluid_rho=rho, fluid_mass=mass, wall_x=wall_x, wall_side=sides, wall_v=wall_v)
+    fluid_v = None
+    if scene.column.velocity_x:
+        fluid_v = np.zeros_like(fx)
+        fluid_v[:, 0] = scene.column.velocity_x
+    return Particles(fluid_x=fx, fluid_rho=rho, fluid_mass=mass, wall_x=wall_x, wall_side=sides, wall_v=wall_v,
+                     fluid_v=fluid_v)
 
 
 def wave_surface(scene: Scene, x) -> np.ndarray:

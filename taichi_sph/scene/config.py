@@ -73,6 +73,7 @@ class Column:
     height: float
     wave_amplitude: float = 0.0   # m: the top starts as height + wave_amplitude cos(wave_mode pi x / width)
     wave_mode: int = 1
+    velocity_x: float = 0.0       # m/s: the whole column starts moving along x at this speed (a jet on a wall)
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,7 @@ class Scene:
         n, f, c = self.numerics, self.fluid, self.column
         h = n.dx
         front = math.sqrt(2.0 * f.gravity * c.height)
-        c0 = n.c0 if n.c0 > 0 else n.sound_speed_factor * front
+        c0 = n.c0 if n.c0 > 0 else n.sound_speed_factor * flow_speed(f, c)
         dt = self.time.dt if self.time.dt > 0 else n.cfl * h / c0
         return Derived(h=h, support=KERNEL_RADIUS * h, c0=c0, dt=dt,
                        n_steps=int(math.ceil(self.time.t_end / dt - 1e-9)),
@@ -236,6 +237,8 @@ class Scene:
         if not self.column.wave_amplitude:     # a flat column resolves without the wave's keys
             d["column"].pop("wave_amplitude")
             d["column"].pop("wave_mode")
+        if not self.column.velocity_x:         # a column at rest resolves without its velocity
+            d["column"].pop("velocity_x")
         return d
 
     def to_toml(self) -> str:
@@ -526,7 +529,8 @@ def _build(d: dict, source: str) -> Scene:
     column = Column(width=_num(c, "width", "column", positive=True),
                     height=_num(c, "height", "column", positive=True),
                     wave_amplitude=_num(c, "wave_amplitude", "column"),
-                    wave_mode=_num(c, "wave_mode", "column", positive=True, integer=True))
+                    wave_mode=_num(c, "wave_mode", "column", positive=True, integer=True),
+                    velocity_x=_num(c, "velocity_x", "column"))
     f = d["fluid"]
     fluid = Fluid(rho0=_num(f, "rho0", "fluid", positive=True),
                   gamma=_num(f, "gamma", "fluid", positive=True),
@@ -710,11 +714,17 @@ def cfl_limit(n: Numerics) -> float:
     return CFL_MAX_WALL_OPTION if option else CFL_MAX
 
 
+def flow_speed(f: Fluid, c: Column) -> float:
+    """The speed scale that ``numerics.sound_speed_factor`` multiplies into c0: the dam-break front
+    speed sqrt(2 g y0), or the column's own speed where it starts faster."""
+    return max(math.sqrt(2.0 * f.gravity * c.height), abs(c.velocity_x))
+
+
 def _check_numbers(s: Scene) -> None:
     """The derived numbers (c0, dt, steps, the hydrostatic compression) are finite and make
     sense, so that ``Scene.derived`` and the solver never overflow or divide by zero."""
     n, f, c, tm = s.numerics, s.fluid, s.column, s.time
-    front = math.sqrt(2.0 * f.gravity * c.height)
+    front = flow_speed(f, c)
     if n.c0 > 0:
         c0, c0_key = n.c0, "numerics.c0"
     else:
@@ -735,7 +745,8 @@ def _check_numbers(s: Scene) -> None:
                           f"{n.max_density_ratio}; raise the sound speed")
     dt = tm.dt if tm.dt > 0 else n.cfl * n.dx / c0
     c0_from = ("'numerics.c0'" if n.c0 > 0 else
-               "'numerics.sound_speed_factor' x sqrt(2 'fluid.gravity' 'column.height')")
+               "'numerics.sound_speed_factor' x sqrt(2 'fluid.gravity' 'column.height') (or x "
+               "|'column.velocity_x'| where larger)")
     dt_from = ("'time.dt'" if tm.dt > 0 else
                f"'numerics.cfl' x 'numerics.dx' / c0, with c0 = {c0:.3g} m/s from {c0_from}")
     if not (math.isfinite(dt) and dt > 0):

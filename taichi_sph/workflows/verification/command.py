@@ -9,11 +9,12 @@ from pathlib import Path
 from ...report import REPO
 from ...runs import Reuse
 from . import plan
-from .metrics import energy_metrics, wave_metrics
+from .metrics import energy_metrics, jet_metrics, wave_metrics
 from .report import write_report
 
-DESCRIPTION = "Verification against exact or well-known answers: energy budget, standing wave, film on a wall."
-ITEMS = ("energy", "split", "wave", "film")
+DESCRIPTION = ("Verification against exact or well-known answers: energy budget, standing wave, film on a wall, "
+               "jet on a wall.")
+ITEMS = ("energy", "split", "wave", "film", "jet")
 
 
 def main(argv=None) -> int:
@@ -32,7 +33,7 @@ def main(argv=None) -> int:
     reuse = Reuse.parse(a.reuse)
     log = lambda s: print(s, flush=True)  # noqa: E731
     a.runs.mkdir(parents=True, exist_ok=True)
-    energy, waves, films, split = [], [], [], None
+    energy, waves, films, jets, split = [], [], [], [], None
     if "energy" in a.only:
         energy = [energy_metrics(r.path) for r in plan.energy_runs(a.runs, a.quick, reuse, log, tuple(a.energy_dx))]
     if "split" in a.only:
@@ -44,8 +45,10 @@ def main(argv=None) -> int:
         log("[verify] the film on a dry wall, as shipped and with eq. (7) as written")
         films = [plan.run_film(label="as shipped (wall support fix)"),
                  plan.run_film(overrides=["numerics.wall_support_min=0"], label="eq. (7) as written")]
+    if "jet" in a.only:
+        jets = [jet_metrics(r.path) for r in plan.jet_runs(a.runs, a.quick, reuse, log)]
     out = a.out or (a.runs / "report" if a.quick else REPO / "renders" / "verification")
-    path = write_report(out, energy, split, waves, films, a.quick)
+    path = write_report(out, energy, split, waves, films, a.quick, jets)
     print(f"report: {path}")
     return 0
 

@@ -1,6 +1,6 @@
 """What the verification measures of its runs: the energy budget's drift, the standing wave's
 period and decay against theory, the film's fall against free fall, the particles clinging to
-the walls. numpy only (the runs are read through :mod:`taichi_sph.analysis`)."""
+the walls, the jet's force and stagnation pressure against the momentum balance. numpy only (the runs are read through :mod:`taichi_sph.analysis`)."""
 from __future__ import annotations
 
 import math
@@ -9,6 +9,7 @@ import numpy as np
 
 from ...analysis.clinging import clinging_counts
 from ...analysis.energy import load_energy
+from ...analysis.force import group_force
 from ...analysis.waves import standing_wave
 from ...io.runfile import RunFile
 
@@ -16,6 +17,15 @@ CLING_WINDOWS = ((2.0, 4.0), (6.0, 8.0))
 #: The issue's aims
 AIM_DRIFT = 0.01             # of the initial potential energy, over a whole lobovsky_03 run
 AIM_PERIOD = 0.02            # the standing wave's period against linear theory
+#: The jet's steady window: the middle of the time the layer feeds the wall (fractions of width / U
+#: after the impact), clear of the impact's transient and of the layer's thinning rear
+JET_WINDOW = (0.2, 0.6)
+#: Where the jet's incoming momentum flux is measured: a slab JET_SLAB_LENGTH long that starts
+#: JET_SLAB_LAYERS layer thicknesses (at least JET_SLAB_GAP) upstream of the wall, clear of the
+#: stagnation region, over the particles below twice the layer's thickness (not the splash)
+JET_SLAB_LAYERS = 3.0
+JET_SLAB_GAP = 0.05           # m
+JET_SLAB_LENGTH = 0.10        # m
 
 
 def energy_metrics(path) -> dict:
@@ -68,3 +78,46 @@ def film_metrics(film) -> list[dict]:
                     "max": float(end.max()), "min_over_run": float(np.nanmin(r[1:, s])),
                     "across_dx": float(np.max(np.abs(film.x[-1, s] - film.x[0, s])) / film.dx)})
     return out
+
+
+def jet_metrics(path) -> dict:
+    """The jet on a wall (``configs/jet_on_wall.toml``) over its steady window: the wall force of
+    eq. (16) and the corner sensor's pressure, time-averaged, against the steady momentum balance
+    F = rho U^2 b + rho g b^2 / 2 and Bernoulli's p = rho U^2 / 2 + rho g b at the corner (b the
+    layer's thickness, U its speed), and the force against the momentum flux that actually arrives:
+    sum m u^2 over the particles of a slab upstream (JET_SLAB_*), per its length, in the frames of
+    the window (the layer slows on its way: the artificial viscosity with the bed's dummy particles)."""
+    from ...scene.config import loads_scene
+    with RunFile(path) as rf:
+        scene = loads_scene(rf.config_toml)
+        s = rf.sensors()
+        a = rf.attrs
+        c, f, n = scene.column, scene.fluid, scene.numerics
+        u, b = c.velocity_x, c.height
+        t_hit = (scene.tank.length - c.width) / u
+        feed = c.width / u
+        t0, t1 = t_hit + JET_WINDOW[0] * feed, t_hit + JET_WINDOW[1] * feed
+        x1 = scene.tank.length - max(JET_SLAB_LAYERS * b, JET_SLAB_GAP)
+        x0 = x1 - JET_SLAB_LENGTH
+        flux, speed = [], []
+        for k in np.flatnonzero((rf.frame_times >= t0) & (rf.frame_times <= t1)) if rf.n_frames else []:
+            fr = rf.frame(int(k))
+            sel = (fr["position"][:, 0] > x0) & (fr["position"][:, 0] < x1) & (fr["position"][:, 1] < 2 * b)
+            ux = fr["velocity"][sel, 0].astype(float)
+            flux.append(f.rho0 * n.dx ** 2 * float((ux * ux).sum()) / (x1 - x0))
+            speed.append(float(ux.mean()) if ux.size else math.nan)
+    m = (s.time >= t0) & (s.time <= t1)
+    force = group_force(s.pressure, s.area, s.group, "wall")
+    corner = s.pressure[:, s.index("corner")].astype(float)
+    hydro = 0.5 * f.rho0 * f.gravity * b * b
+    f_theory = f.rho0 * u * u * b + hydro
+    p_theory = 0.5 * f.rho0 * u * u + f.rho0 * f.gravity * b
+    f_mean = float(force[m].mean())
+    arriving = float(np.mean(flux)) + hydro if flux else math.nan
+    return {"path": path, "dx": n.dx, "layers": int(round(b / n.dx)), "b": b, "U": u,
+            "support_min": n.wall_support_min, "status": str(a.get("status", "")),
+            "window": (t0, t1), "slab": (x0, x1), "samples": int(m.sum()), "F_theory": f_theory, "p_theory": p_theory,
+            "F_ratio": f_mean / f_theory, "F_sd_ratio": float(force[m].std() / f_theory),
+            "F_arriving_ratio": f_mean / arriving, "speed_ratio": float(np.nanmean(speed)) / u if speed else math.nan,
+            "p_ratio": float(corner[m].mean() / p_theory), "time": s.time, "force": force, "corner": corner,
+            "wall_s": float(a.get("wall_time_s", math.nan))}

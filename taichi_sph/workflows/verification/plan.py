@@ -1,5 +1,6 @@
 """The verification's runs: the energy budget of lobovsky_03 at several resolutions, the standing
-wave at three, and the film on a dry wall (a test scene of its own, run here in this process).
+wave at three, the film on a dry wall (a test scene of its own, run here in this process) and the
+planar jet on a wall at four thicknesses, with and without the wall support fix.
 
 Runs from a scene file are made or reused through :mod:`taichi_sph.runs` (the same scene and the
 same solver code); ``quick``: tiny versions of each (for the tests).
@@ -21,6 +22,11 @@ ENERGY_DX = (0.02, 0.01, 0.006, 0.003)
 WAVE_DX = (0.02, 0.01, 0.005)
 QUICK_ENERGY = ["numerics.dx=0.02", "time.t_end=0.4", "output.frame_interval=0.1"]
 QUICK_WAVE = ["numerics.dx=0.02", "time.t_end=1.8", "output.frame_interval=0.5"]
+JET = REPO / "configs" / "jet_on_wall.toml"
+#: the jet's thickness in particles, and the wall support fix's threshold: shipped, and eq. (7) as written
+JET_LAYERS = (1, 2, 4, 10)
+JET_SUPPORT = (("shipped", None), ("eq7", "numerics.wall_support_min=0"))
+QUICK_JET = ["numerics.dx=0.01", "output.frame_interval=0.02"]
 
 
 def _mm(dx: float) -> str:
@@ -40,6 +46,21 @@ def wave_runs(runs: Path, quick: bool, reuse: Reuse, log, dxs=WAVE_DX) -> list:
     reqs = ([RunRequest("wave_quick", STANDING_WAVE, tuple(QUICK_WAVE))] if quick else
             [RunRequest(f"wave_{_mm(dx)}", STANDING_WAVE, (f"numerics.dx={dx}",)) for dx in dxs])
     return [ensure_run(r, runs, reuse=reuse, log=log) for r in reqs]
+
+
+def jet_runs(runs: Path, quick: bool, reuse: Reuse, log, layers=JET_LAYERS) -> list:
+    """``configs/jet_on_wall.toml`` with the layer ``n`` particles thick (column.height = n dx),
+    as shipped and with eq. (7) as written (no wall support fix); quick: 4 particles at dx = 10 mm,
+    as shipped."""
+    from ...scene.config import load_scene
+    dx = load_scene(JET).numerics.dx
+    if quick:
+        dx = 0.01
+        cases = [("jet_quick", (*QUICK_JET, f"column.height={4 * dx:g}"))]
+    else:
+        cases = [(f"jet_{n}dx_{tag}", (f"column.height={n * dx:g}",) + ((extra,) if extra else ()))
+                 for n in layers for tag, extra in JET_SUPPORT]
+    return [ensure_run(RunRequest(name, JET, over), runs, reuse=reuse, log=log) for name, over in cases]
 
 
 # ------------------------------------------------------------------------------ the film on a wall

@@ -1,4 +1,4 @@
-"""The verification report: ``REPORT.md`` and its figures (energy budget, standing wave, film)."""
+"""The verification report: ``REPORT.md`` and its figures (energy budget, standing wave, film, jet)."""
 from __future__ import annotations
 
 import datetime
@@ -12,7 +12,8 @@ from ...provenance import code_version
 from ...report import rel_to_repo
 from ...report.figures import figure, save, style
 from ...report.markdown import table
-from .metrics import AIM_DRIFT, AIM_PERIOD, CLING_WINDOWS, observed_order
+from .metrics import (AIM_DRIFT, AIM_PERIOD, CLING_WINDOWS, JET_SLAB_GAP, JET_SLAB_LAYERS, JET_SLAB_LENGTH, JET_WINDOW,
+                      observed_order)
 
 
 def _pct(x, nd=3) -> str:
@@ -157,15 +158,67 @@ def _film_section(films: list, out: Path) -> list[str]:
     return lines
 
 
-def write_report(out: Path, energy: list[dict], split, waves: list[dict], films: list, quick: bool) -> Path:
+#: s, the Gaussian time filter (15) of the jet's curves: averages out the impact's acoustic ringing (c0 = 10 U)
+JET_TAU = 0.01
+
+
+def _jet_section(jets: list[dict], out: Path) -> list[str]:
+    if not jets:
+        return []
+    from ...analysis.filter import gaussian_time_filter
+    jets = sorted(jets, key=lambda r: (r["layers"], -r["support_min"]))
+    with style():
+        fig, (ax, bx) = figure(7.0, 5.6, 2, 1)
+        for r in jets:
+            ls = "-" if r["support_min"] > 0 else ":"
+            lab = f"b = {r['layers']} dx" + ("" if r["support_min"] > 0 else ", eq. (7) as written")
+            line, = ax.plot(r["time"], gaussian_time_filter(r["time"], r["force"], JET_TAU) / r["F_theory"], ls, lw=1.0, label=lab)
+            bx.plot(r["time"], gaussian_time_filter(r["time"], r["corner"], JET_TAU) / r["p_theory"], ls, lw=1.0,
+                    color=line.get_color())
+        for a, name in ((ax, r"$F / (\rho U^2 b + \rho g b^2/2)$"), (bx, r"$p_{corner} / (\rho U^2/2 + \rho g b)$")):
+            a.axhline(1.0, color="k", lw=0.6)
+            a.axvspan(*jets[0]["window"], color="0.9", zorder=0)
+            a.set_ylabel(name)
+            a.set_ylim(0.0, 2.0)
+        bx.set_xlabel("t (s)")
+        ax.legend(frameon=False, fontsize=7, ncol=2)
+        save(fig, out / "jet.png")
+    rows = [(r["layers"], "shipped" if r["support_min"] > 0 else "eq. (7) as written", f"{r['F_ratio']:.3f}",
+             f"{r['F_sd_ratio']:.2f}", f"{r['speed_ratio']:.3f}", f"{r['F_arriving_ratio']:.3f}", f"{r['p_ratio']:.3f}",
+             r["status"]) for r in jets]
+    j = jets[0]
+    return ["## 4. A planar jet on a wall", "",
+            f"`configs/jet_on_wall.toml`: a layer b thick (1, 2, 4 and 10 particles, dx = {j['dx'] * 1000:g} mm) running "
+            f"at U = {j['U']:g} m/s along the free-slip bed into the downstream wall, c0 = 10 U. Once the flow has "
+            "turned up the wall the steady momentum balance gives the force per unit breadth F = rho U^2 b + "
+            "rho g b^2 / 2, and Bernoulli along the bed the corner's stagnation pressure rho U^2 / 2 + rho g b. "
+            f"Time means over the window {j['window'][0]:.3f}-{j['window'][1]:.3f} s (the fractions "
+            f"{JET_WINDOW[0]:g}-{JET_WINDOW[1]:g} of the time the layer feeds the wall, after the impact); 'arriving' "
+            f"is the momentum flux that reaches a slab {100 * JET_SLAB_LENGTH:g} cm long, {JET_SLAB_LAYERS:g} b (at least "
+            f"{100 * JET_SLAB_GAP:g} cm) upstream of the wall, in the same window (sum m u^2 over its length, the "
+            "particles below 2 b, from the frames), plus rho g b^2 / 2: the layer slows "
+            "on its way, since the artificial viscosity (5) acts between it and the bed's dummy particles. The "
+            "corner sensor sits in the layer's lowest row, eq. (14). 'sd' is the standard deviation of the "
+            "unfiltered force in the window (the impact's acoustic ringing). The shipped wall support fix "
+            "(`numerics.wall_support_min` = 0.5) against eq. (7) as written (0): the fix scales the dummy particles' "
+            "pressure where they see less than half a wetted wall's fluid support, which a layer one or two "
+            "particles deep can be.", ""] + table(
+        ("b (dx)", "wall", "F / theory", "sd / theory", "arriving speed / U", "F / arriving", "corner p / theory",
+         "status"), rows) + ["![jet on a wall](jet.png)", ""]
+
+
+def write_report(out: Path, energy: list[dict], split, waves: list[dict], films: list, quick: bool,
+                 jets: list[dict] = ()) -> Path:
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["# Verification: the energy budget, a standing wave, a film on a wall", "",
+    lines = ["# Verification: the energy budget, a standing wave, a film on a wall, a jet on a wall", "",
              f"Written by `python tools/verify.py{' --quick' if quick else ''}` on {datetime.date.today()} at code "
              f"{code_version()}, on {platform.node()} ({platform.processor() or platform.machine()}). The runs: "
              + ", ".join(sorted({rel_to_repo(Path(r['path']).parent) for r in waves}
-                                | {rel_to_repo(Path(r['budget'].path).parent) for r in energy if r.get('budget')}))
+                                | {rel_to_repo(Path(r['budget'].path).parent) for r in energy if r.get('budget')}
+                                | {rel_to_repo(Path(r['path']).parent) for r in jets}))
              + ".", ""]
-    lines += _energy_section(energy, split, out) + _wave_section(waves, out) + _film_section(films, out)
+    lines += (_energy_section(energy, split, out) + _wave_section(waves, out) + _film_section(films, out)
+              + _jet_section(list(jets), out))
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
