@@ -28,7 +28,7 @@ WALL_SLIP_MODES = ("free", "no_slip")
 GATE_WALL_ACCELERATION = ("normal", "full")     # how eq. (7) takes the accelerating gate's a_w           # free slip (the paper) or no slip (Adami et al. 2012)
 VISCOUS_DT_FACTOR = 0.125     # the laminar term's time step limit, dt <= 0.125 h^2 / nu (Morris et al. 1997)
 MIN_PARTICLES_ACROSS = 4      # fewer particles across the column than this cannot resolve it
-PERIODIC_MIN_CELLS = 8        # dx: a periodic z narrower than the neighbour stencil (7 cells of 1.1 dx) would
+PERIODIC_MIN_CELLS = 8        # h: a periodic z narrower than the neighbour stencil (7 cells of 1.1 h) would
                               # meet itself
 CFL_MAX = 0.3                 # the largest CFL number of eq. (13) with which every violent case of the scan
                               # finishes (renders/stability/REPORT.md; tests/test_stability.py)
@@ -40,6 +40,10 @@ MAX_GAMMA = 100.0             # the Tait exponent: 7 for water; (rho/rho0)^gamma
 MAX_INT = 2**31 - 1           # whole-number keys go to the device as 32-bit integers
 MAX_FLUSH_SAMPLES = 1_000_000 # the sensor buffer lives on the device
 MAX_SCENE_BYTES = 1 << 20     # a scene file is a few kB; refuse to read /dev/zero
+H_OVER_DX_RANGE = (0.5, 2.0)  # numerics.h_over_dx: below, a particle has 8 neighbours within R h and the kernel
+                              # sum over the lattice is 37 % off 1 (at 1: 28 neighbours, 1e-4 off); above, the
+                              # support spans over 6 dx (over 110 neighbours in 2D, about 900 in 3D) and each
+                              # wall needs over 6 layers
 
 
 class ConfigError(ValueError):
@@ -87,6 +91,7 @@ class Fluid:
 class Numerics:
     dimensions: int
     dx: float
+    h_over_dx: float              # h / dx: the smoothing length of eq. (1) in lattice spacings (the paper: 1)
     sound_speed_factor: float
     c0: float
     cfl: float
@@ -107,6 +112,11 @@ class Numerics:
     jitter: float
     seed: int
     wall_slip: str = "free"       # "free": the paper; "no_slip": Adami's wall velocity with Morris's viscosity
+
+    @property
+    def h(self) -> float:
+        """The smoothing length of eq. (1), h_over_dx dx (m)."""
+        return self.h_over_dx * self.dx
 
 
 @dataclass(frozen=True)
@@ -180,7 +190,7 @@ class Output:
 @dataclass(frozen=True)
 class Derived:
     """Numbers that follow from the scene; computed in one place."""
-    h: float              # smoothing length, = dx (eq. 1)
+    h: float              # smoothing length of eq. (1), h_over_dx dx (the paper: h = dx)
     support: float        # kernel support radius, R h
     c0: float             # sound speed, m/s
     dt: float             # time step, s (eq. 13)
@@ -215,7 +225,7 @@ class Scene:
 
     def derived(self) -> Derived:
         n, f, c = self.numerics, self.fluid, self.column
-        h = n.dx
+        h = n.h
         front = math.sqrt(2.0 * f.gravity * c.height)
         c0 = n.c0 if n.c0 > 0 else n.sound_speed_factor * front
         dt = self.time.dt if self.time.dt > 0 else n.cfl * h / c0
@@ -536,6 +546,7 @@ def _build(d: dict, source: str) -> Scene:
     numerics = Numerics(
         dimensions=_dimensions(n),
         dx=_num(n, "dx", "numerics", positive=True),
+        h_over_dx=_h_over_dx(n),
         sound_speed_factor=_num(n, "sound_speed_factor", "numerics", positive=True),
         c0=_num(n, "c0", "numerics", nonneg=True),
         cfl=_num(n, "cfl", "numerics", positive=True),
@@ -668,6 +679,34 @@ def _check_gauges(s: Scene) -> None:
                               f"{t.breadth} m)")
 
 
+def _h_over_dx(n: dict) -> float:
+    r = _num(n, "h_over_dx", "numerics", positive=True)
+    lo, hi = H_OVER_DX_RANGE
+    if not lo <= r <= hi:
+        raise ConfigError(f"'numerics.h_over_dx' = {r} is outside [{lo:g}, {hi:g}]: below {lo:g} a particle has 8 "
+                          f"neighbours within the kernel's support R h and their kernel sum is 37 % off 1 (at 1: 28 "
+                          f"neighbours, 1e-4 off); above {hi:g} the support spans over {KERNEL_RADIUS * hi:g} dx "
+                          f"(over 110 neighbours in 2D, about 900 in 3D) and each wall needs over "
+                          f"{KERNEL_RADIUS * hi:g} layers")
+    return r
+
+
+def wall_layers_needed(n: Numerics) -> int:
+    """The fewest dummy layers whose thickness, layers x dx, covers the kernel's support R h: 3 at
+    the paper's h = dx, 4 at h = 1.3 dx, 6 at h = 2 dx."""
+    return max(int(math.ceil(KERNEL_RADIUS * n.h_over_dx - 1e-9)), 1)
+
+
+def _check_wall_layers(n: Numerics) -> None:
+    """The walls are at least as thick as the kernel's support, so that a fluid particle at a wall
+    sees dummy particles over the whole of its support (a thinner wall leaves a hole in it)."""
+    need = wall_layers_needed(n)
+    if n.wall_layers < need:
+        raise ConfigError(f"'numerics.wall_layers' = {n.wall_layers} with 'numerics.h_over_dx' = {n.h_over_dx}: the "
+                          f"walls ({n.wall_layers} dx thick) must cover the kernel's support R h = "
+                          f"{KERNEL_RADIUS * n.h_over_dx:g} dx; set 'numerics.wall_layers' = {need} (or more)")
+
+
 MAX_JITTER = 0.25             # of dx: beyond this two neighbours could swap or nearly coincide
 
 
@@ -733,11 +772,12 @@ def _check_numbers(s: Scene) -> None:
                           f"compresses the water at the bed to rho/rho0 = (1 + 'fluid.gamma' g y0 / c0^2)"
                           f"^(1/gamma) = {ratio:.3g}, beyond 'numerics.max_density_ratio' = "
                           f"{n.max_density_ratio}; raise the sound speed")
-    dt = tm.dt if tm.dt > 0 else n.cfl * n.dx / c0
+    dt = tm.dt if tm.dt > 0 else n.cfl * n.h / c0
     c0_from = ("'numerics.c0'" if n.c0 > 0 else
                "'numerics.sound_speed_factor' x sqrt(2 'fluid.gravity' 'column.height')")
     dt_from = ("'time.dt'" if tm.dt > 0 else
-               f"'numerics.cfl' x 'numerics.dx' / c0, with c0 = {c0:.3g} m/s from {c0_from}")
+               f"'numerics.cfl' x h / c0 (h = 'numerics.h_over_dx' x 'numerics.dx'), with c0 = {c0:.3g} m/s "
+               f"from {c0_from}")
     if not (math.isfinite(dt) and dt > 0):
         raise ConfigError(f"the time step dt = {dt!r} s (from {dt_from}) must be finite and > 0")
     steps = tm.t_end / dt
@@ -784,10 +824,11 @@ def _check_dimensions(s: Scene) -> None:
     if t.breadth / n.dx < MIN_PARTICLES_ACROSS - 1e-9:
         raise ConfigError(f"'numerics.dx' = {n.dx} m gives {t.breadth / n.dx:.1f} particles across "
                           f"'tank.breadth' = {t.breadth} m; at least {MIN_PARTICLES_ACROSS} are needed")
-    if t.periodic_z and t.breadth < PERIODIC_MIN_CELLS * n.dx:
+    h = n.h
+    if t.periodic_z and t.breadth < PERIODIC_MIN_CELLS * h:
         raise ConfigError(f"'tank.breadth' = {t.breadth} m with 'tank.periodic_z': a periodic slab must be at "
-                          f"least {PERIODIC_MIN_CELLS} dx = {PERIODIC_MIN_CELLS * n.dx:g} m wide (the neighbour "
-                          "stencil may not wrap onto itself)")
+                          f"least {PERIODIC_MIN_CELLS} h = {PERIODIC_MIN_CELLS * h:g} m wide (h = 'numerics.h_over_dx' "
+                          "x 'numerics.dx'; the neighbour stencil may not wrap onto itself)")
     for i, p in enumerate(s.sensors.points):
         if not p.position and p.z > t.breadth:
             raise ConfigError(f"'sensors.points[{i}].z' = {p.z} m is beyond 'tank.breadth' = {t.breadth} m")
@@ -832,6 +873,7 @@ def _check_wall_slip(s: Scene) -> None:
 
 
 def _check_consistency(s: Scene) -> None:
+    _check_wall_layers(s.numerics)
     _check_dimensions(s)
     _check_gate(s)
     _check_gauges(s)
@@ -889,7 +931,7 @@ def _check_consistency(s: Scene) -> None:
                 raise ConfigError(f"'{where}.x' = {p.x} m is beyond the tank ('tank.length' = {t.length} m)")
         elif p.height > t.height:
             raise ConfigError(f"'{where}.height' = {p.height} m is above the wall ('tank.height' = {t.height} m)")
-        if p.offset >= s.numerics.dx * KERNEL_RADIUS * 10:
+        if p.offset >= d.h * KERNEL_RADIUS * 10:
             raise ConfigError(f"'{where}.offset' = {p.offset} m is far from the wall; use position = [x, y]")
     for i, a in enumerate(s.sensors.arrays):
         where = f"sensors.arrays[{i}]"
