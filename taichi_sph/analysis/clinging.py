@@ -2,7 +2,7 @@
 
 A fluid particle **clings** when its centre is within ``near`` (default 1.5 dx) of a wall's inner
 face and it has fewer than ``min_neighbours`` (default 4) other fluid particles within ``radius``
-(default 3 dx, the kernel support): a particle held at the wall by the dummy particles rather
+(default 3 h, the kernel support R h; h from the run's attribute ``h``, dx where it has none): a particle held at the wall by the dummy particles rather
 than by the flow around it (in lobovsky_03 after T = 6.3 they sit well above the water, on the
 downstream wall). numpy only.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 NEAR_DX = 1.5            # within this many dx of a wall face
-RADIUS_DX = 3.0          # neighbours counted within the kernel support, R h = 3 dx
+RADIUS_H = 3.0           # neighbours counted within the kernel support, R h
 MIN_NEIGHBOURS = 4       # fewer fluid neighbours than this: not held by the flow
 
 
@@ -28,16 +28,17 @@ def wall_distance(position, attrs: dict) -> np.ndarray:
     return np.min(np.abs(np.stack(d)), axis=0)
 
 
-def clinging(position, attrs: dict, *, near_dx: float = NEAR_DX, radius_dx: float = RADIUS_DX,
+def clinging(position, attrs: dict, *, near_dx: float = NEAR_DX, radius_h: float = RADIUS_H,
              min_neighbours: int = MIN_NEIGHBOURS) -> np.ndarray:
     """Indices of the fluid particles of one frame that cling to a wall (module docstring)."""
     pos = np.asarray(position, dtype=float)
     dx = float(attrs["dx"])
+    h = float(attrs.get("h", dx))
     ok = np.all(np.isfinite(pos), axis=1)
     cand = np.flatnonzero(ok & (wall_distance(np.where(ok[:, None], pos, 0.0), attrs) < near_dx * dx))
     if cand.size == 0:
         return cand
-    r2 = (radius_dx * dx) ** 2
+    r2 = (radius_h * h) ** 2
     out = []
     for lo in range(0, cand.size, 256):
         c = cand[lo:lo + 256]

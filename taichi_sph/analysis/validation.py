@@ -218,16 +218,18 @@ def hydrostatic_run(path) -> Hydro:
     return hydrostatic_errors(res.position[idx, 1], p, res.scaling.y0, res.scaling.rho0, res.scaling.g, Phi=Phi)
 
 
-def lattice_sensor_offset(y_s: float, support: float = 3.0) -> float:
+def lattice_sensor_offset(y_s: float, support: float = 3.0, h: float = 1.0) -> float:
     """Kernel-weighted mean height, in dx, of the fluid particles above a wall sensor at height
     ``y_s`` (in dx) over a square lattice of fluid (centres at (i + 1/2) dx from the wall and the
-    bed) with h = dx and the truncated Gaussian of eq. (1): the uncorrected eq. (14) reading is
-    then low by rho g times this offset in a fluid at rest (the bias the correction removes)."""
-    n = int(math.ceil(support + abs(y_s))) + 2
+    bed) with the truncated Gaussian of eq. (1), ``h`` in dx (1: the paper's h = dx) and cut at
+    ``support`` h: the uncorrected eq. (14) reading is then low by rho g times this offset in a
+    fluid at rest (the bias the correction removes)."""
+    reach = support * h
+    n = int(math.ceil(reach + abs(y_s))) + 2
     i, j = np.meshgrid(np.arange(n), np.arange(n + int(abs(y_s)) + 2), indexing="ij")
     x, y = (i + 0.5), (j + 0.5)
     r2 = x ** 2 + (y - y_s) ** 2
-    w = np.where(r2 < support ** 2, np.exp(-r2), 0.0)
+    w = np.where(r2 < reach ** 2, np.exp(-r2 / (h * h)), 0.0)
     return float((w * (y - y_s)).sum() / w.sum())
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..analysis.clinging import clinging
 from ..scene.config import CFL_MAX, CFL_MAX_WALL_OPTION, WALL_FLOOR_FOR_CFL, Scene
-from ..scene.physics import GONE
+from ..scene.physics import GONE, KERNEL_RADIUS
 from .guard import failed_check
 
 
@@ -60,17 +60,24 @@ def explain(kind: str, what: str, step: int, time_s: float, now: dict | None, be
 #: The wall support of eq. (7) that keeps a lone particle at a wall bounded
 #: (renders/stability/REPORT.md).
 RECOMMENDED_WALL_SUPPORT = 0.5
-#: A fluid particle this close (in dx) to a wall face is seen by eq. (7): the first dummy layer
-#: lies 0.5 dx behind the face and sums the fluid within R h = 3 dx.
-WALL_REACH_DX = 2.5
+#: A fluid particle this close (in dx) to a wall face is seen by eq. (7) at h = dx: the first dummy
+#: layer lies 0.5 dx behind the face and sums the fluid within R h = 3 dx (:func:`wall_reach_dx`).
+WALL_REACH_DX = KERNEL_RADIUS - 0.5
+
+
+def wall_reach_dx(scene: Scene) -> float:
+    """How close (in dx) to a wall face a fluid particle is seen by eq. (7): within R h of the
+    first dummy layer, 0.5 dx behind the face; ``WALL_REACH_DX`` at h = dx."""
+    return KERNEL_RADIUS * scene.numerics.h_over_dx - 0.5
 
 
 def lone_at_wall(i: int, now: dict, scene: Scene) -> bool:
     """Whether fluid particle ``i`` of the host arrays ``now`` is a lone particle at a wall, the
     case in which eq. (7) as written hands the wall the particle's own pressure."""
-    attrs = {"dx": scene.numerics.dx, "walls": ",".join(scene.tank.walls), "wall_x": scene.tank.length}
+    attrs = {"dx": scene.numerics.dx, "h": scene.numerics.h, "walls": ",".join(scene.tank.walls),
+             "wall_x": scene.tank.length}
     try:
-        return i in set(clinging(now["position"], attrs, near_dx=WALL_REACH_DX).tolist())
+        return i in set(clinging(now["position"], attrs, near_dx=wall_reach_dx(scene)).tolist())
     except Exception:  # noqa: BLE001 - a broken state: no such diagnosis
         return False
 

@@ -636,13 +636,14 @@ def section_hydro(R: Markdown, d: ValidationData) -> None:
       f"|error| below the top tenth {pct(float(np.max(np.abs(hu.err[hu.below]))), 2, False)} (the paper: about 5 %). "
       f"Wall force of the array, eq. (16): Phi = {fmt(hc.Phi, 4)} corrected, {fmt(hu.Phi, 4)} uncorrected.", "")
     dx_h = float(a["dx"])
-    off = V.lattice_sensor_offset(hc.y[0] / dx_h)
+    h_dx = float(a.get("h", dx_h)) / dx_h
+    off, off_bed = V.lattice_sensor_offset(hc.y[0] / dx_h, h=h_dx), V.lattice_sensor_offset(0.0, h=h_dx)
     R(f"**The size of the bed bias.** Uncorrected, the bed sensor reads {pct(hu.err[0] - hc.err[0], 2)} against the "
       f"corrected one. For a fluid at rest on a square lattice the bias is rho g times the kernel-weighted mean "
       f"height of the neighbours above the sensor (`analysis.validation.lattice_sensor_offset`): {off:.2f} dx for "
       f"our bed sensor at y = {hc.y[0] / dx_h:.1f} dx, i.e. {pct(-off * dx_h / (hc.H - hc.y[0]), 2)}. A sensor on "
-      f"the bed itself (y = 0) would see {V.lattice_sensor_offset(0.0):.2f} dx "
-      f"({pct(-V.lattice_sensor_offset(0.0) * dx_h / hc.H, 2)}); the paper's 5 % needs a coarser support or a sensor "
+      f"the bed itself (y = 0) would see {off_bed:.2f} dx "
+      f"({pct(-off_bed * dx_h / hc.H, 2)}); the paper's 5 % needs a coarser support or a sensor "
       "further from the fluid. Either way the correction removes it.", "")
     if d.hfit is not None:
         f = d.hfit
