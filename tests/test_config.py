@@ -159,3 +159,67 @@ def test_a_key_given_twice_with_set_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "'numerics.dx' is given twice (numerics.dx=0.02 and numerics.dx = 0.03)" in err
     assert simulate.main(argv[:4]) == 0
+
+
+# ----------------------------------------------------------------------------- numerics.h_over_dx
+def test_h_over_dx_defaults_to_the_papers_h_equals_dx():
+    s = loads_scene(BASE)
+    d = s.derived()
+    assert s.numerics.h_over_dx == 1.0
+    assert d.h == s.numerics.dx == 0.012 and d.support == 3.0 * 0.012
+    assert d.dt == 0.25 * 0.012 / d.c0                    # eq. (13) at h = dx, bit for bit
+    assert "h_over_dx = 1.0" in s.to_toml()
+
+
+def test_h_and_the_time_step_follow_h_over_dx():
+    """h = h_over_dx dx; the kernel's support R h and eq. (13)'s dt = cfl h / c0 follow it; the
+    lattice, the particle volume and the masses stay at dx."""
+    one = loads_scene(BASE)
+    s = loads_scene(BASE, ["numerics.h_over_dx=1.3", "numerics.wall_layers=4"])
+    d, d1 = s.derived(), one.derived()
+    assert d.h == pytest.approx(1.3 * 0.012, rel=1e-15) and d.support == pytest.approx(3.0 * 1.3 * 0.012)
+    assert d.dt == pytest.approx(0.25 * 1.3 * 0.012 / d.c0, rel=1e-15) and d.dt == pytest.approx(1.3 * d1.dt)
+    assert d.c0 == d1.c0 and d.particle_volume == d1.particle_volume
+    assert d.n_steps < d1.n_steps
+    a, b = build_particles(one), build_particles(s)
+    assert a.n_fluid == b.n_fluid
+    assert (a.fluid_x == b.fluid_x).all() and (a.fluid_mass == b.fluid_mass).all()
+    assert loads_scene(s.to_toml()).to_dict() == s.to_dict()           # the resolved scene keeps it
+    given = f"time.dt={1.08 * d1.dt}"        # within eq. (13)'s 0.3 h / c0 = 1.2 dt at h = dx, not at h = dx / 2
+    assert loads_scene(BASE, [given]).derived().dt == 1.08 * d1.dt
+    with pytest.raises(ConfigError, match="breaks eq. \\(13\\)"):
+        loads_scene(BASE, ["numerics.h_over_dx=0.5", given])
+
+
+@pytest.mark.parametrize("value", ["0", "-1.3", "0.4", "2.5", "nan", "inf", '"big"', "true"])
+def test_a_bad_h_over_dx_is_rejected_with_the_key_named(value):
+    with pytest.raises(ConfigError) as exc:
+        loads_scene(BASE, [f"numerics.h_over_dx={value}", "numerics.wall_layers=8"])
+    assert "'numerics.h_over_dx'" in str(exc.value)
+
+
+def test_h_over_dx_at_the_ends_of_its_range():
+    for value, layers in ((0.5, 3), (2.0, 6)):
+        assert loads_scene(BASE, [f"numerics.h_over_dx={value}", f"numerics.wall_layers={layers}"]).derived().h \
+            == pytest.approx(value * 0.012)
+
+
+@pytest.mark.parametrize("h_over_dx, need", [(1.0, 3), (1.3, 4), (1.6, 5), (2.0, 6)])
+def test_the_walls_must_cover_the_kernels_support(h_over_dx, need):
+    """wall_layers dx >= R h: too few layers is an error that names both keys and the layers
+    needed; the default 3 layers are exactly enough at h = dx."""
+    ok = loads_scene(BASE, [f"numerics.h_over_dx={h_over_dx}", f"numerics.wall_layers={need}"])
+    assert ok.numerics.wall_layers * ok.numerics.dx >= 3.0 * ok.derived().h * (1 - 1e-12)
+    with pytest.raises(ConfigError) as exc:
+        loads_scene(BASE, [f"numerics.h_over_dx={h_over_dx}", f"numerics.wall_layers={need - 1}"])
+    msg = str(exc.value)
+    assert "'numerics.wall_layers'" in msg and "'numerics.h_over_dx'" in msg and f"= {need} (or more)" in msg
+
+
+def test_a_periodic_slab_is_measured_in_h():
+    """The neighbour stencil across a periodic z is 7 cells of 1.1 h: the slab's least width,
+    8 h, grows with h_over_dx."""
+    slab = ["numerics.dimensions=3", "tank.periodic_z=true", "tank.breadth=0.096", "time.t_end=0.01"]  # 8 dx
+    loads_scene(BASE, slab)
+    with pytest.raises(ConfigError, match="'tank.breadth'.*8 h"):
+        loads_scene(BASE, slab + ["numerics.h_over_dx=1.3", "numerics.wall_layers=4"])
