@@ -63,3 +63,22 @@ def test_a_tank_at_rest_with_h_13_dx_holds_the_hydrostatic_pressure(ti_cpu, tmp_
     below = y < 0.9 * H
     err = np.abs(s.pressure.mean(axis=0)[below] - exact[below]) / exact[below]
     assert below.sum() >= 14 and s.time[-1] > 0.19 and err.max() < 0.02, err
+
+
+def test_the_wall_reach_and_the_clinging_radius_follow_h():
+    """A fluid particle is seen by eq. (7) within R h - dx / 2 of a wall face (the first dummy
+    layer lies dx / 2 behind it): 2.5 dx at h = dx, 3.4 dx at h = 1.3 dx; a clinging particle's
+    neighbours are counted within R h."""
+    from taichi_sph.analysis.clinging import clinging
+    from taichi_sph.run import diagnosis
+    one = loads_scene(TANK, ["numerics.h_over_dx=1.0", "numerics.wall_layers=3"])
+    wide = loads_scene(TANK)
+    dx, L = one.numerics.dx, one.tank.length
+    now = {"position": np.array([[L - 3 * dx, 0.1]])}        # 3 dx off the right wall, alone
+    assert not diagnosis.lone_at_wall(0, now, one) and diagnosis.lone_at_wall(0, now, wide)
+    # a particle at the wall with 4 others at 3.5 dx: outside R h at h = dx, inside at h = 1.3 dx
+    x = np.array([[L - 0.5 * dx, 0.1]] + [[L - 0.5 * dx - 3.5 * dx * np.cos(a), 0.1 + 3.5 * dx * np.sin(a)]
+                                           for a in (0.1, 0.6, 1.1, 1.5)])
+    attrs = {"dx": dx, "walls": "left,bottom,right", "wall_x": L}
+    assert 0 in clinging(x, {**attrs, "h": dx}) and 0 not in clinging(x, {**attrs, "h": wide.derived().h})
+    assert 0 in clinging(x, attrs)                            # a run file without h: h = dx
