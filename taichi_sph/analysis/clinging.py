@@ -2,9 +2,9 @@
 
 A fluid particle **clings** when its centre is within ``near`` (default 1.5 dx) of a wall's inner
 face and it has fewer than ``min_neighbours`` (default 4) other fluid particles within ``radius``
-(default 3 h, the kernel support R h; h from the run's attribute ``h``, dx where it has none): a particle held at the wall by the dummy particles rather
-than by the flow around it (in lobovsky_03 after T = 6.3 they sit well above the water, on the
-downstream wall). numpy only.
+(default 3 h, the kernel support R h; h from the run's attribute ``h``, dx where it has none): a
+particle held at the wall by the dummy particles rather than by the flow around it (in lobovsky_03
+after T = 6.3 they sit well above the water, on the downstream wall). numpy only.
 """
 from __future__ import annotations
 
