@@ -223,10 +223,11 @@ def test_h_over_dx_at_the_ends_of_its_range():
             == pytest.approx(value * 0.012)
 
 
-@pytest.mark.parametrize("h_over_dx, need", [(1.0, 3), (1.3, 4), (1.6, 5), (2.0, 6)])
+@pytest.mark.parametrize("h_over_dx, need", [(1.3, 4), (1.6, 5), (2.0, 6)])
 def test_the_walls_must_cover_the_kernels_support(h_over_dx, need):
-    """wall_layers dx >= R h: too few layers is an error that names both keys and the layers
-    needed; the default 3 layers are exactly enough at h = dx."""
+    """wall_layers dx >= R h where h > dx: too few layers is an error that names both keys and the
+    layers needed; at h = dx the layers stay the scene's choice."""
+    assert loads_scene(BASE, ["numerics.wall_layers=2"]).numerics.wall_layers == 2
     ok = loads_scene(BASE, [f"numerics.h_over_dx={h_over_dx}", f"numerics.wall_layers={need}"])
     assert ok.numerics.wall_layers * ok.numerics.dx >= 3.0 * ok.derived().h * (1 - 1e-12)
     with pytest.raises(ConfigError) as exc:

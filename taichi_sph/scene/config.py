@@ -702,10 +702,12 @@ def wall_layers_needed(n: Numerics) -> int:
 
 
 def _check_wall_layers(n: Numerics) -> None:
-    """The walls are at least as thick as the kernel's support, so that a fluid particle at a wall
-    sees dummy particles over the whole of its support (a thinner wall leaves a hole in it)."""
+    """With a smoothing length larger than the paper's (h_over_dx > 1) the walls are at least as
+    thick as the kernel's support, so that a fluid particle at a wall sees dummy particles over the
+    whole of its support (a thinner wall leaves a hole in it). At h <= dx the layers stay the
+    scene's choice (the paper's 3 cover the support exactly; fewer cut off only the kernel's tail)."""
     need = wall_layers_needed(n)
-    if n.wall_layers < need:
+    if n.h_over_dx > 1.0 and n.wall_layers < need:
         raise ConfigError(f"'numerics.wall_layers' = {n.wall_layers} with 'numerics.h_over_dx' = {n.h_over_dx}: the "
                           f"walls ({n.wall_layers} dx thick) must cover the kernel's support R h = "
                           f"{KERNEL_RADIUS * n.h_over_dx:g} dx; set 'numerics.wall_layers' = {need} (or more)")
