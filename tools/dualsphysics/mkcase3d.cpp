@@ -18,7 +18,7 @@
 //     dp lattice where L/dp is not a whole number, bed nodes closer than dp/2
 //     to it are dropped) or x = round(L/dp)*dp ("-rightwall:lattice").
 //   - Side walls, "-sides:column" (the default): the column holds
-//     ny = round(B/dp) fluid rows across, at spacing dp, centred on the tank's
+//     ny = round(B/dp) fluid rows across (half to even), at spacing dp, centred on the tank's
 //     mid-plane y = B/2; the side walls are the next lattice rows beyond them,
 //     y0 = B/2 - (ny+1)*dp/2 and y1 = B/2 + (ny+1)*dp/2 (-dp/2 and B + dp/2
 //     where B/dp is a whole number). Each wall particle is then dp from the
@@ -166,7 +166,7 @@ int main(int argc,char** argv){
     // them hold the fluid and the frame of bed, upstream and downstream walls.
     vector<double> ys;
     if(sides=="column"){
-      const unsigned nyf=max(unsigned(floor(tankb/dp+0.5)),1u);
+      const unsigned nyf=max(unsigned(nearbyint(tankb/dp)),1u);   //-round half to even, as taichi_sph's count
       const double y0=0.5*tankb-0.5*(nyf+1)*dp;
       for(unsigned j=0;j<=nyf+1;j++)ys.push_back(y0+j*dp);
     }

@@ -62,7 +62,7 @@ def lattice_counts(dp, *, tank=(1.61, 0.6, 0.15), column=(0.6, 0.3), sides="colu
     xright = length if rightwall == "exact" else math.floor(length / dp + 0.5) * dp
     nxb = math.floor((xright - 0.5 * dp) / dp + EPS) + 1
     if sides == "column":
-        nyf = max(math.floor(breadth / dp + 0.5), 1)
+        nyf = max(round(breadth / dp), 1)       # half to even, as mkcase3d's nearbyint
     else:
         nyf = math.floor((breadth - 0.5 * dp) / dp + EPS)
     nb = 2 * (nxb + 1) * (nzw + 1) + nyf * (nxb + 2 * nzw + 1)
