@@ -99,6 +99,14 @@ def _run(code, steps, loop, n_fluid=20000, window=0.6, dx=0.003, threads=2, fron
                        fronts=list(fronts))
 
 
+def _cells(text, code):
+    """The cells of ``code``'s row of the Markdown table, by column header."""
+    lines = text.splitlines()
+    head = next(ln for ln in lines if ln.startswith("| code |"))
+    row = next(ln for ln in lines if ln.startswith(f"| {code} |"))
+    return dict(zip([c.strip() for c in head.split("|")[1:-1]], [c.strip() for c in row.split("|")[1:-1]]))
+
+
 # a measured side-by-side (renders/benchmark/REPORT.md): DualSPHysics 25 662 steps in 209 s, taichi_sph 19 409 steps in 125 s
 DSPH = _run("DualSPHysics", 25662, 209.0)
 TSPH = _run("taichi_sph", 19409, 125.0)
@@ -129,11 +137,11 @@ def test_table_rows_ratios_and_caution():
     busy = cmp.markdown(cmp.report({"DualSPHysics": DSPH, "taichi_sph": _run("taichi_sph", 19409, 125.0, others=40)},
                                    window_s=0.6, machine=machine, date="today"))
     assert "DISTURBED" in busy and "run of taichi_sph" in busy and "| 40 % |" in busy
-    assert "| host steal |" in text and rows["taichi_sph"].endswith("| n/a |")    # steal unknown
+    assert "| host steal |" in text and _cells(text, "taichi_sph")["host steal"] == "n/a"    # steal unknown
     stolen = cmp.markdown(cmp.report({"DualSPHysics": DSPH,
                                       "taichi_sph": _run("taichi_sph", 19409, 125.0, steal=13.4)},
                                      window_s=0.6, machine=machine, date="today"))
-    assert [ln for ln in stolen.splitlines() if ln.startswith("| taichi_sph")][0].endswith("| 13.4 % |")
+    assert _cells(stolen, "taichi_sph")["host steal"] == "13.4 %"
     alone = cmp.markdown(cmp.report({"DualSPHysics": None, "taichi_sph": TSPH}, window_s=0.6,
                                     machine=machine, date="today"))
     assert "| DualSPHysics | not run |" in alone and "**n/a**" in alone
@@ -194,3 +202,200 @@ def test_bad_options_are_refused():
     for argv in (["--out", "table.txt"], ["--window", "0"], ["--threads", "-1"], ["--dx", "x"]):
         with pytest.raises(SystemExit):
             cmp.parse_args(argv)
+
+
+# ----------------------------------------------------------------------------- peak memory
+# A child that holds about 200 MiB (written, so resident) and exits.
+HOG_MIB = 200
+HOG = f"import time; b = b'x' * ({HOG_MIB} << 20); time.sleep(0.05)"
+
+
+def test_peak_memory_is_the_childs_largest_resident_set_grandchildren_included(tmp_path):
+    small = cmp.run_measured([sys.executable, "-c", "pass"])
+    assert 1 < small.peak_rss_mib < 100                    # an interpreter's start-up
+    big = cmp.run_measured([sys.executable, "-c", HOG])
+    assert HOG_MIB <= big.peak_rss_mib < HOG_MIB + 100
+    script = tmp_path / "hog.py"
+    script.write_text(HOG)
+    nested = cmp.run_measured(["sh", "-c", f'"{sys.executable}" "{script}"'])   # the shell stays small
+    assert HOG_MIB <= nested.peak_rss_mib < HOG_MIB + 100
+
+
+def test_peak_memory_in_the_table_and_unknown_for_an_older_kept_result():
+    machine = {"cores": 2, "cpu_model": "Some CPU", "os": "Linux", "python": "3.11"}
+    heavy = _run("taichi_sph", 19409, 125.0)
+    heavy.peak_rss_mib = 1536.4
+    old = {k: v for k, v in DSPH.to_json().items() if k not in ("peak_rss_mib", "dimensions")}
+    kept = cmp.CodeRun.from_json(old)
+    assert math.isnan(kept.peak_rss_mib) and kept.dimensions == 2
+    text = cmp.markdown(cmp.report({"DualSPHysics": kept, "taichi_sph": heavy}, window_s=0.6,
+                                   machine=machine, date="today"))
+    assert _cells(text, "taichi_sph")["peak memory"] == "1,536 MiB"
+    assert _cells(text, "DualSPHysics")["peak memory"] == "n/a"
+
+
+# ----------------------------------------------------------------------------- --dimensions
+def test_dimensions_choose_the_scene_the_spacing_and_the_work_directory():
+    two = cmp.parse_args([])
+    assert (two.dimensions, two.dx, two.config, two.workdir) == (2, 0.003, cmp.CONFIG, cmp.DSPH_ROOT / "compare")
+    three = cmp.parse_args(["--dimensions", "3"])
+    assert three.dimensions == 3 and three.dx == 0.01
+    assert three.config == cmp.REPO / "configs" / "lobovsky_03_3d.toml" and three.config.exists()
+    assert three.workdir == cmp.DSPH_ROOT / "compare3d"
+    given = cmp.parse_args(["--dimensions", "3", "--dx", "0.03", "--config", "x.toml", "--workdir", "w"])
+    assert (given.dx, str(given.config), str(given.workdir)) == (0.03, "x.toml", "w")
+    assert cmp.parse_args(["--dx", "0.005"]).dx == 0.005
+    for argv in (["--dimensions", "1"], ["--dimensions", "4"], ["--dimensions", "three"]):
+        with pytest.raises(SystemExit):
+            cmp.parse_args(argv)
+
+
+def test_both_codes_write_output_at_the_same_interval_in_3d(tmp_path):
+    args = cmp.parse_args(["--dimensions", "3", "--dx", "0.02", "--window", "0.3", "--threads", "2"])
+    d = [str(c) for c in cmp.dsph_command(args, tmp_path / "d")]
+    assert d[:2] == ["bash", str(cmp.RUN_3D)] and cmp.RUN_3D.exists()
+    assert [float(v) for v in d[2:4]] == [0.02, 0.3] and d[4] == "2" and d[5] == str(tmp_path / "d")
+    t = [str(c) for c in cmp.taichi_command(args, tmp_path / "t")]
+    sets = dict(t[k + 1].split("=", 1) for k, c in enumerate(t) if c == "--set")
+    assert t[3] == str(cmp.CONFIG_3D)
+    assert float(sets["numerics.dx"]) == 0.02 and float(sets["time.t_end"]) == 0.3
+    assert float(sets["output.frame_interval"]) == float(d[6]) == cmp.OUTPUT_INTERVAL_S   # TOUT
+    two = cmp.parse_args([])
+    assert str(cmp.dsph_command(two, tmp_path)[1]) == str(two.peer / "run.sh")
+
+
+def test_runs_in_different_dimensions_are_not_comparable():
+    three = _run("DualSPHysics", 25662, 209.0)
+    three.dimensions = 3
+    assert not cmp.ratios(TSPH, three)["comparable"]
+    assert cmp.ratios(TSPH, DSPH)["comparable"]
+
+
+def test_the_json_of_a_3d_comparison(tmp_path, monkeypatch, capsys):
+    """``--dimensions 3 --dx 0.01 --window 0.3 --out FILE.json``: both codes run (here fakes that
+    check what they are asked), and FILE.json has the shape outside scripts read."""
+    seen = {}
+
+    def fake(code, steps, loop, n_fluid):
+        def run(args, workdir):
+            seen[code] = (args.dimensions, args.dx, args.window, args.threads, args.config)
+            r = _run(code, steps, loop, n_fluid=n_fluid, window=args.window, dx=args.dx,
+                     fronts=[[0.0, 0.6], [0.01, 0.6003]])
+            r.dimensions, r.peak_rss_mib = args.dimensions, 321.0
+            return r
+        return run
+
+    monkeypatch.setattr(cmp, "run_dualsphysics", fake("DualSPHysics", 5000, 60.0, 27000))
+    monkeypatch.setattr(cmp, "run_taichi", fake("taichi_sph", 4000, 40.0, 27000))
+    out = tmp_path / "cmp3d.json"
+    rc = cmp.main(["--dimensions", "3", "--dx", "0.01", "--window", "0.3", "--out", str(out),
+                   "--workdir", str(tmp_path / "work")])
+    assert rc == 0
+    assert seen == {c: (3, 0.01, 0.3, 2, cmp.CONFIG_3D) for c in ("DualSPHysics", "taichi_sph")}
+    rep = json.loads(out.read_text())
+    assert rep["dimensions"] == 3 and rep["scene"] == "lobovsky_03_3d" and rep["window_s"] == 0.3
+    assert set(rep["runs"]) == {"DualSPHysics", "taichi_sph"}
+    for code, steps in (("DualSPHysics", 5000), ("taichi_sph", 4000)):
+        r = rep["runs"][code]
+        assert {"n_fluid", "steps", "loop_wall_s", "cpu_s", "fronts", "peak_rss_mib", "dimensions"} <= set(r)
+        assert (r["n_fluid"], r["steps"], r["peak_rss_mib"], r["dimensions"]) == (27000, steps, 321.0, 3)
+        assert r["fronts"][1] == [0.01, 0.6003]
+    assert rep["ratios"]["comparable"] and rep["ratios"]["wall_time"] == pytest.approx(60.0 / 40.0)
+    printed = capsys.readouterr().out
+    assert "of lobovsky_03_3d" in printed and "27,000 fluid particles in 3D" in printed
+    kept = json.loads((tmp_path / "work" / "taichi_sph.json").read_text())
+    assert kept["dimensions"] == 3 and kept["peak_rss_mib"] == 321.0
+
+
+# ----------------------------------------------------------------------------- the 3D case
+spec3 = importlib.util.spec_from_file_location("mkxml3d", REPO / "tools" / "dualsphysics" / "mkxml3d.py")
+mkxml3d = importlib.util.module_from_spec(spec3)
+spec3.loader.exec_module(mkxml3d)
+
+
+def _boundary_nodes_by_enumeration(dp, sides):
+    """The 3D tank's wall nodes counted from the geometry alone: every node of the box lattice
+    (x = 0, dp, ... below the downstream wall less dp/2, and that wall's x = 1.61; the rows
+    across; z = 0..0.6) that lies on one of the five walls."""
+    xr, nz = 1.61, round(0.6 / dp)
+    xs = [i * dp for i in range(10 ** 4) if i * dp <= xr - dp / 2 + 1e-12] + [xr]
+    if sides == "column":
+        ny = round(0.15 / dp)
+        ys = [0.075 + (j - (ny + 1) / 2) * dp for j in range(ny + 2)]
+    else:
+        ys = [j * dp for j in range(10 ** 4) if j * dp <= 0.15 - dp / 2 + 1e-12] + [0.15]
+    return sum(1 for x in xs for y in ys for k in range(nz + 1)
+               if x in (0.0, xr) or y in (ys[0], ys[-1]) or k == 0)
+
+
+def test_the_3d_lattice_counts_are_what_the_geometry_gives():
+    c = mkxml3d.lattice_counts(0.03)
+    assert (c["nfluid_x"], c["nfluid_z"], c["nfluid_y"]) == (20, 10, 5)   # 0.6 x 0.3 x 0.15 m at 30 mm
+    assert c["nfluid"] == 1000 and c["nb"] == 2785 and c["np"] == 3785
+    assert c["nb"] == _boundary_nodes_by_enumeration(0.03, "column")
+    c = mkxml3d.lattice_counts(0.01)
+    assert c["nfluid"] == 27000                       # configs/lobovsky_03_3d.toml: 60 x 30 x 15
+    assert c["nb"] == _boundary_nodes_by_enumeration(0.01, "column") == 23994
+    tank = mkxml3d.lattice_counts(0.03, sides="tank")  # side walls at y = 0 and 0.15: one row less
+    assert tank["nfluid_y"] == 4 and tank["nfluid"] == 800
+    assert tank["nb"] == _boundary_nodes_by_enumeration(0.03, "tank")
+    with pytest.raises(ValueError):
+        mkxml3d.lattice_counts(0.03, sides="lid")
+
+
+@pytest.mark.parametrize("dx", [0.03, 0.02, 0.015, 0.01, 0.0075, 0.006, 0.005, 0.004])
+def test_dualsphysics_holds_the_fluid_particles_of_taichi_sph(dx):
+    from taichi_sph.scene.build import fluid_lattice
+    from taichi_sph.scene.config import load_scene
+
+    nx, ny_vertical, nz_across = fluid_lattice(load_scene(cmp.CONFIG_3D, [f"numerics.dx={dx}"]))
+    c = mkxml3d.lattice_counts(dx)
+    assert (c["nfluid_x"], c["nfluid_z"], c["nfluid_y"]) == (nx, ny_vertical, nz_across)
+
+
+def _case_info(dp):
+    """CASE_case.txt as mkcase3d writes it for spacing dp (default tank and constants)."""
+    c0 = 20 * math.sqrt(9.81 * 0.3)
+    info = {"dp": dp, "tank_length": 1.61, "tank_height": 0.6, "tank_breadth": 0.15, "column_width": 0.6,
+            "column_height": 0.3, "side_walls_mode": "column", "right_wall_mode": "exact",
+            "gravity_z": -9.81, "rhop0": 1000, "gamma": 7, "coefsound": 20, "hswl": 0.3, "coefh": 1.0,
+            "speedsound": c0, "h": math.sqrt(3) * dp, "b": c0 * c0 * 1000 / 7,
+            "massfluid": 1000 * dp ** 3, "massbound": 1000 * dp ** 3}
+    counts = mkxml3d.lattice_counts(dp)
+    info.update(counts, nbf=counts["nb"])
+    return {k: str(v) for k, v in info.items()}
+
+
+def test_mkxml3d_refuses_a_case_that_is_not_the_3d_lattice_or_its_constants():
+    tpl = {"gravity z": "-9.81", "rhop0": "1000", "gamma": "7", "coefsound": "20", "coefh": "1.0"}
+    assert mkxml3d.check_case(_case_info(0.03), tpl) == []
+    for key, value in (("nfluid", "999"), ("nb", "2784"), ("h", str(math.sqrt(2) * 0.03)),
+                       ("massfluid", str(1000 * 0.03 ** 2)), ("coefsound", "10")):
+        info = _case_info(0.03)
+        info[key] = value
+        assert any(m.startswith(key) for m in mkxml3d.check_case(info, tpl)), key
+
+
+MKCASE3D = cmp.DSPH_ROOT / "bin" / "mkcase3d"
+
+
+@pytest.mark.skipif(not MKCASE3D.exists(), reason=f"{MKCASE3D} not built (make -C tools/dualsphysics)")
+def test_mkcase3d_writes_the_counts_of_the_lattice_and_mkxml3d_a_3d_case(tmp_path):
+    import subprocess
+    import xml.etree.ElementTree as ET
+
+    run = subprocess.run([str(MKCASE3D), "-dp:0.03", f"-dir:{tmp_path}", "-name:Lob3D"],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    info = mkxml3d.read_case_txt(tmp_path / "Lob3D_case.txt")
+    for k, v in mkxml3d.lattice_counts(0.03).items():
+        assert int(info[k]) == v, k
+    assert (tmp_path / "Lob3D.bi4").stat().st_size > 3785 * 12
+    template = cmp.DSPH_ROOT / "src_tree" / "examples" / "main" / "01_DamBreak" / "CaseDambreak_Def.xml"
+    mkxml3d.main(["--case", str(tmp_path / "Lob3D"), "--tmax", "0.02", "--tout", "0.01", "--template", str(template)])
+    ex = ET.parse(tmp_path / "Lob3D.xml").getroot().find("execution")
+    params = {p.get("key"): p.get("value") for p in ex.find("parameters").findall("parameter")}
+    assert (params["Kernel"], params["Visco"], params["TimeOut"]) == ("2", "0.02", "0.01")
+    assert ex.find("constants/data2d").get("value") == "false"
+    assert float(ex.find("constants/h").get("value")) == pytest.approx(math.sqrt(3) * 0.03)
+    assert ex.find("particles").get("np") == "3785"
