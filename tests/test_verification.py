@@ -18,7 +18,7 @@ def test_the_quick_report_has_every_item_and_its_figures(ti_cpu, tmp_path, capsy
     for png in ("energy.png", "energy_drift.png", "standing_wave.png", "film.png", "jet.png"):
         assert (out / png).stat().st_size > 5_000 and f"({png})" in text
     for heading in ("## 1. The energy budget", "## 2. A standing wave", "## 3. A film on a dry wall",
-                    "## 4. A planar jet on a wall"):
+                    "## 4. A planar jet on a wall", "## 5. Observed orders of convergence", "## 6. Sensitivities"):
         assert heading in text
     row = next(line for line in text.splitlines() if line.startswith("| 20 | 450 |"))
     drift = float(re.findall(r"([-+]\d+\.\d+) %", row)[0])
@@ -32,6 +32,10 @@ def test_the_quick_report_has_every_item_and_its_figures(ti_cpu, tmp_path, capsy
     f_theory, _, speed, _, p_corner = (float(v) for v in jet.split("|")[3:8])
     assert 0.85 < f_theory < 1.1 and 0.8 < p_corner < 1.2, jet
     assert 0.8 < speed < 1.0                                  # the layer slows on the bed (wall viscosity)
+    # h = 1.3 dx: the hydrostatic tank still reads rho g (H - y) within 2 %; the sensitivity has its row
+    hyd = next(line for line in text.splitlines() if line.startswith("| hydrostatic: mean abs sensor error | 50 |"))
+    assert 0 < float(hyd.split("1.3: ")[1].split()[0]) < 0.02
+    assert "| sound speed | 20 (shipped 10) |" in text
     # a second call reuses the runs (the same scene and code)
     capsys.readouterr()
     assert main(["--quick", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "again"),

@@ -9,12 +9,12 @@ from pathlib import Path
 from ...report import REPO
 from ...runs import Reuse
 from . import plan
-from .metrics import energy_metrics, jet_metrics, wave_metrics
+from .metrics import dam_break_metrics, energy_metrics, hydro_metrics, jet_metrics, sensitivity_metrics, wave_metrics
 from .report import write_report
 
 DESCRIPTION = ("Verification against exact or well-known answers: energy budget, standing wave, film on a wall, "
                "jet on a wall.")
-ITEMS = ("energy", "split", "wave", "film", "jet")
+ITEMS = ("energy", "split", "wave", "film", "jet", "orders", "sensitivity")
 
 
 def main(argv=None) -> int:
@@ -47,8 +47,21 @@ def main(argv=None) -> int:
                  plan.run_film(overrides=["numerics.wall_support_min=0"], label="eq. (7) as written")]
     if "jet" in a.only:
         jets = [jet_metrics(r.path) for r in plan.jet_runs(a.runs, a.quick, reuse, log)]
+    orders, sens, l06 = {}, [], []
+    if "orders" in a.only:
+        hyd, hyd_h = plan.hydro_runs(a.runs, a.quick, reuse, log)
+        l03 = plan.energy_runs(a.runs, a.quick, reuse, log, tuple(a.energy_dx))
+        hyd, l03 = [hydro_metrics(r.path) for r in hyd], [dam_break_metrics(r.path) for r in l03]
+        at = lambda ms: [m for m in ms if abs(m["dx"] - plan.ORDER_H_DX) < 1e-9]  # noqa: E731  (h = dx at that dx)
+        orders = {"hydro": hyd, "hydro_h": at(hyd) + [hydro_metrics(r.path) for r in hyd_h], "waves": waves,
+                  "l03": l03, "l03_h": at(l03) + [dam_break_metrics(r.path) for r in plan.h_runs(a.runs, a.quick,
+                                                                                                 reuse, log)]}
+    if "sensitivity" in a.only:
+        sens = sensitivity_metrics(plan.sensitivity_runs(a.runs, a.quick, reuse, log))
+    if "energy" in a.only and (REPO / "runs" / "validation" / "lobovsky_06" / "run.h5").is_file():
+        l06 = [energy_metrics(REPO / "runs" / "validation" / "lobovsky_06" / "run.h5")]
     out = a.out or (a.runs / "report" if a.quick else REPO / "renders" / "verification")
-    path = write_report(out, energy, split, waves, films, a.quick, jets)
+    path = write_report(out, energy, split, waves, films, a.quick, jets, orders, sens, l06)
     print(f"report: {path}")
     return 0
 

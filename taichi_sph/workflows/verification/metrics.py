@@ -1,6 +1,7 @@
 """What the verification measures of its runs: the energy budget's drift, the standing wave's
 period and decay against theory, the film's fall against free fall, the particles clinging to
-the walls, the jet's force and stagnation pressure against the momentum balance. numpy only (the runs are read through :mod:`taichi_sph.analysis`)."""
+the walls, the jet's force and stagnation pressure against the momentum balance, the observed
+orders of convergence. numpy only (the runs are read through :mod:`taichi_sph.analysis`)."""
 from __future__ import annotations
 
 import math
@@ -121,3 +122,74 @@ def jet_metrics(path) -> dict:
             "F_arriving_ratio": f_mean / arriving, "speed_ratio": float(np.nanmean(speed)) / u if speed else math.nan,
             "p_ratio": float(corner[m].mean() / p_theory), "time": s.time, "force": force, "corner": corner,
             "wall_s": float(a.get("wall_time_s", math.nan))}
+
+
+# ------------------------------------------------------------------------------ orders of convergence
+#: the exponents tried by :func:`fit_order`
+ORDER_P = np.linspace(0.1, 4.0, 391)
+
+
+def fit_order(h, f) -> dict:
+    """The observed order of a quantity over resolutions: f(h) = f0 + C h^p fitted by least squares
+    (for each p of ORDER_P, f0 and C linear; the p of the least residual). With three values the fit
+    is exact where such a p exists. Returns p, f0 (the extrapolation to h = 0), C, the rms residual,
+    and the error of each value against f0 (NaN throughout with fewer than three finite values)."""
+    h, f = np.asarray(h, float), np.asarray(f, float)
+    ok = np.isfinite(h) & np.isfinite(f) & (h > 0)
+    nan = {"p": math.nan, "f0": math.nan, "C": math.nan, "rms": math.nan, "err": [math.nan] * len(f)}
+    if ok.sum() < 3:
+        return nan
+    hs, fs = h[ok], f[ok]
+    best = None
+    for p in ORDER_P:
+        A = np.stack([np.ones_like(hs), hs ** p], axis=1)
+        coef, *_ = np.linalg.lstsq(A, fs, rcond=None)
+        rms = float(np.sqrt(np.mean((A @ coef - fs) ** 2)))
+        if best is None or rms < best[0]:
+            best = (rms, float(p), float(coef[0]), float(coef[1]))
+    rms, p, f0, C = best
+    return {"p": p, "f0": f0, "C": C, "rms": rms, "err": [float(x - f0) for x in f]}
+
+
+def hydro_metrics(path) -> dict:
+    """The hydrostatic tank: its sensors' time-mean error against rho g (H - y) below the top tenth
+    (mean and largest of |error|, relative to the local pressure) and its wall force over rho g H^2 / 2."""
+    from ...analysis.validation import hydrostatic_run
+    hy = hydrostatic_run(path)
+    with RunFile(path) as rf:
+        a = rf.attrs
+    return {"path": path, "dx": float(a["dx"]), "h": float(a.get("h", a["dx"])), "n_fluid": int(a["n_fluid"]),
+            "mean_err": float(np.mean(np.abs(hy.err[hy.below]))), "max_err": hy.max_err, "Phi": hy.Phi,
+            "wall_s": float(a.get("wall_time_s", math.nan))}
+
+
+def dam_break_metrics(path) -> dict:
+    """A lobovsky_03 run: the surge front X at the validation's FRONT_T, the phase-one wall force
+    (filtered at the default tau), the energy drift at the end and the clinging particles."""
+    from ...analysis.filter import DEFAULT_TAU_T
+    from ...analysis.validation import FRONT_T, Signals, front_at, phase_one_force
+    sig = Signals.load(path)
+    e = energy_metrics(path)
+    ph = phase_one_force(sig, DEFAULT_TAU_T)
+    return {"path": path, "dx": sig.dx, "h": float(sig.attrs.get("h", sig.dx)), "n_fluid": sig.n_fluid,
+            "front_T": tuple(FRONT_T), "X": [float(x) for x in front_at(*sig.front(), FRONT_T)],
+            "T_end": float(sig.T[-1]), "phase_one": float(ph.value), "phase_one_kind": ph.kind,
+            "drift_end": e.get("drift_end", math.nan),
+            "clinging": e["clinging"], "wall_s": sig.wall_time}
+
+
+def sensitivity_metrics(runs) -> list[dict]:
+    """(parameter, value, record) of :func:`plan.sensitivity_runs`, each measured as the validation
+    measures a configuration (the peaks filtered alike with Lobovsky's record at 5 ms, the front
+    against Table 1) and as :func:`dam_break_metrics`."""
+    from ...analysis.reference import load_lobovsky_waterlevels
+    from ...analysis.validation import Experiment
+    from ..validation.metrics import configuration_run
+    exp, levels = Experiment.load(), load_lobovsky_waterlevels()
+    out = []
+    for label, value, rec in runs:
+        c = configuration_run(rec.path, rec.request.name, exp, levels)
+        out.append({"parameter": label, "value": value, "name": rec.request.name, "status": rec.status,
+                    "P": {n: c.diff(n) for n in ("P1", "P2", "P3", "P4")}, "front_rel": c.front_rel,
+                    **dam_break_metrics(rec.path)})
+    return out

@@ -33,13 +33,88 @@ def _mm(dx: float) -> str:
     return f"{dx * 1000:g}mm"
 
 
+def _validation_run(dx: float, *extra: str) -> list[Path]:
+    """Where the validation keeps its lobovsky_03 run at ``dx`` (runs/validation), the shipped scene's
+    own run (runs/lobovsky_03): the same scene there is reused, not computed twice."""
+    name = f"lobovsky_03_dx{dx * 1000:g}" + "".join(extra)
+    return [REPO / "runs" / "validation" / name, REPO / "runs" / "lobovsky_03"]
+
+
 def energy_runs(runs: Path, quick: bool, reuse: Reuse, log, dxs=ENERGY_DX) -> list:
-    """lobovsky_03 to T = 8 at each spacing (frames every 0.05 s: enough for the clinging count),
-    or the coarse case to t = 0.4 s."""
+    """lobovsky_03 to T = 8 at each spacing (the validation's runs where it has them), or the coarse
+    case to t = 0.4 s."""
     reqs = ([RunRequest("energy_l03_quick", L03, tuple(QUICK_ENERGY))] if quick else
-            [RunRequest(f"energy_l03_{_mm(dx)}", L03, (f"numerics.dx={dx}", "output.frame_interval=0.05"))
-             for dx in dxs])
-    return [ensure_run(r, runs, reuse=reuse, log=log, search=[REPO / "runs" / "lobovsky_03"]) for r in reqs]
+            [RunRequest(f"energy_l03_{_mm(dx)}", L03, (f"numerics.dx={dx}",)) for dx in dxs])
+    dxs = [0.02] if quick else list(dxs)
+    return [ensure_run(r, runs, reuse=reuse, log=log, search=_validation_run(dx)) for r, dx in zip(reqs, dxs)]
+
+
+# ------------------------------------------------------------------------------ orders of convergence
+HYDRO = REPO / "configs" / "hydrostatic.toml"
+#: the hydrostatic tank's spacings at h = dx (its shipped 10 mm among them)
+HYDRO_DX = (0.02, 0.01, 0.005)
+#: h / dx at a fixed dx (the hydrostatic tank and lobovsky_03 at ORDER_H_DX), 1 being the runs above
+H_OVER_DX = (1.3, 1.6)
+ORDER_H_DX = 0.01
+QUICK_HYDRO = ["time.t_end=0.3", "numerics.dx=0.05"]
+
+
+def _h_over(r: float) -> tuple[str, ...]:
+    from ...scene.config import KERNEL_RADIUS
+    import math
+    return (f"numerics.h_over_dx={r:g}", f"numerics.wall_layers={math.ceil(KERNEL_RADIUS * r - 1e-9)}")
+
+
+def hydro_runs(runs: Path, quick: bool, reuse: Reuse, log, dxs=HYDRO_DX, ratios=H_OVER_DX) -> tuple[list, list]:
+    """The hydrostatic tank at each spacing (h = dx), and at ORDER_H_DX with each h / dx; quick: one
+    coarse, short run of each kind."""
+    if quick:
+        at_dx = [RunRequest("hydro_quick", HYDRO, tuple(QUICK_HYDRO))]
+        at_h = [RunRequest("hydro_quick_h1.3", HYDRO, (*QUICK_HYDRO, *_h_over(1.3)))]
+    else:
+        at_dx = [RunRequest(f"hydro_{_mm(dx)}", HYDRO, (f"numerics.dx={dx}",)) for dx in dxs]
+        at_h = [RunRequest(f"hydro_{_mm(ORDER_H_DX)}_h{r:g}", HYDRO, (f"numerics.dx={ORDER_H_DX}", *_h_over(r)))
+                for r in ratios]
+    search = [REPO / "runs" / "validation" / "hydrostatic", REPO / "runs" / "hydrostatic"]
+    return ([ensure_run(r, runs, reuse=reuse, log=log, search=search) for r in at_dx],
+            [ensure_run(r, runs, reuse=reuse, log=log) for r in at_h])
+
+
+def h_runs(runs: Path, quick: bool, reuse: Reuse, log, ratios=H_OVER_DX) -> list:
+    """lobovsky_03 at ORDER_H_DX to T = 8 with each h / dx (h = dx is the energy run); quick: none
+    (the hydrostatic tank's quick run covers h / dx)."""
+    if quick:
+        return []
+    reqs = [RunRequest(f"l03_{_mm(ORDER_H_DX)}_h{r:g}", L03, (f"numerics.dx={ORDER_H_DX}", *_h_over(r)))
+            for r in ratios]
+    return [ensure_run(r, runs, reuse=reuse, log=log) for r in reqs]
+
+
+# ------------------------------------------------------------------------------ sensitivities
+#: lobovsky_03 at this spacing (the paper's coarsest, 100 x 50) to T = 8, one parameter changed at a time
+SENSITIVITY_DX = 0.006
+SENSITIVITY = (("sound speed", "numerics.sound_speed_factor", (20, 30)),
+               ("artificial viscosity alpha", "numerics.alpha", (0.02, 0.1)),
+               ("Shepard interval", "numerics.shepard_interval", (10, 50)))
+
+
+def sensitivity_runs(runs: Path, quick: bool, reuse: Reuse, log) -> list[tuple[str, str, object]]:
+    """(parameter, value, record) of lobovsky_03 at SENSITIVITY_DX as shipped (parameter "") and with
+    each value of SENSITIVITY; quick: the coarse case with twice the sound speed."""
+    from ...scene.config import load_scene
+    dx = 0.02 if quick else SENSITIVITY_DX
+    base = tuple(QUICK_ENERGY) if quick else (f"numerics.dx={dx}",)
+    shipped = load_scene(L03).numerics
+    out = [("", "", ensure_run(RunRequest("energy_l03_quick" if quick else f"energy_l03_{_mm(dx)}", L03, base),
+                               runs, reuse=reuse, log=log, search=_validation_run(dx)))]
+    cases = [("sound speed", "numerics.sound_speed_factor", (20,))] if quick else SENSITIVITY
+    for label, key, values in cases:
+        for v in values:
+            search = _validation_run(dx, f"_c{v:g}") if key.endswith("sound_speed_factor") else []
+            name = f"sens_{_mm(dx)}_{key.split('.')[-1]}{v:g}"
+            rec = ensure_run(RunRequest(name, L03, (*base, f"{key}={v}")), runs, reuse=reuse, log=log, search=search)
+            out.append((label, f"{v:g} (shipped {getattr(shipped, key.split('.')[-1]):g})", rec))
+    return out
 
 
 def wave_runs(runs: Path, quick: bool, reuse: Reuse, log, dxs=WAVE_DX) -> list:

@@ -20,7 +20,7 @@ def _pct(x, nd=3) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{100 * x:+.{nd}f} %"
 
 
-def _energy_section(energy: list[dict], split, out: Path) -> list[str]:
+def _energy_section(energy: list[dict], split, out: Path, l06: list[dict] = ()) -> list[str]:
     if not energy:
         return []
     from ...render import figure_energy
@@ -62,11 +62,15 @@ def _energy_section(energy: list[dict], split, out: Path) -> list[str]:
                   "does work on the fluid that no compressive energy of its own balances.", ""]
     cl = [(f"{r['dx'] * 1000:g}",) + tuple(
         (f"{r['clinging'][w]['mean']:.2f} (max {r['clinging'][w]['max']}, {r['clinging'][w]['frames']} frames)"
-         if w in r["clinging"] else "-") for w in CLING_WINDOWS) for r in sorted(energy, key=lambda r: -r["dx"])]
-    if any(r["clinging"] for r in energy):
+         if w in r["clinging"] else "-") for w in CLING_WINDOWS)
+          for r in [*sorted(energy, key=lambda r: -r["dx"]), *l06]]
+    cl = [(f"lobovsky_03, {row[0]}" if i < len(energy) else f"lobovsky_06, {row[0]}",) + row[1:]
+          for i, row in enumerate(cl)]
+    if any(r["clinging"] for r in [*energy, *l06]):
         lines += ["**Particles clinging to the walls** (`analysis.clinging`: within 1.5 dx of a wall face, fewer "
-                  "than 4 fluid neighbours within 3 dx), per frame, in the same runs:", ""]
-        lines += table(("dx mm",) + tuple(f"T = {a:g}-{b:g}" for a, b in CLING_WINDOWS), cl)
+                  "than 4 fluid neighbours within 3 h), per frame, in the same runs (and the validation's "
+                  "lobovsky_06, where there is one):", ""]
+        lines += table(("scene, dx mm",) + tuple(f"T = {a:g}-{b:g}" for a, b in CLING_WINDOWS), cl)
     return lines
 
 
@@ -172,7 +176,8 @@ def _jet_section(jets: list[dict], out: Path) -> list[str]:
         for r in jets:
             ls = "-" if r["support_min"] > 0 else ":"
             lab = f"b = {r['layers']} dx" + ("" if r["support_min"] > 0 else ", eq. (7) as written")
-            line, = ax.plot(r["time"], gaussian_time_filter(r["time"], r["force"], JET_TAU) / r["F_theory"], ls, lw=1.0, label=lab)
+            force = gaussian_time_filter(r["time"], r["force"], JET_TAU) / r["F_theory"]
+            line, = ax.plot(r["time"], force, ls, lw=1.0, label=lab)
             bx.plot(r["time"], gaussian_time_filter(r["time"], r["corner"], JET_TAU) / r["p_theory"], ls, lw=1.0,
                     color=line.get_color())
         for a, name in ((ax, r"$F / (\rho U^2 b + \rho g b^2/2)$"), (bx, r"$p_{corner} / (\rho U^2/2 + \rho g b)$")):
@@ -188,13 +193,16 @@ def _jet_section(jets: list[dict], out: Path) -> list[str]:
              r["status"]) for r in jets]
     j = jets[0]
     return ["## 4. A planar jet on a wall", "",
-            f"`configs/jet_on_wall.toml`: a layer b thick (1, 2, 4 and 10 particles, dx = {j['dx'] * 1000:g} mm) running "
+            f"`configs/jet_on_wall.toml`: a layer b thick ({', '.join(str(n) for n in sorted({r['layers'] for r in jets}))} "
+            f"particles, dx = {j['dx'] * 1000:g} mm) "
+            "running "
             f"at U = {j['U']:g} m/s along the free-slip bed into the downstream wall, c0 = 10 U. Once the flow has "
             "turned up the wall the steady momentum balance gives the force per unit breadth F = rho U^2 b + "
             "rho g b^2 / 2, and Bernoulli along the bed the corner's stagnation pressure rho U^2 / 2 + rho g b. "
             f"Time means over the window {j['window'][0]:.3f}-{j['window'][1]:.3f} s (the fractions "
             f"{JET_WINDOW[0]:g}-{JET_WINDOW[1]:g} of the time the layer feeds the wall, after the impact); 'arriving' "
-            f"is the momentum flux that reaches a slab {100 * JET_SLAB_LENGTH:g} cm long, {JET_SLAB_LAYERS:g} b (at least "
+            f"is the momentum flux that reaches a slab {100 * JET_SLAB_LENGTH:g} cm long, {JET_SLAB_LAYERS:g} b "
+            "(at least "
             f"{100 * JET_SLAB_GAP:g} cm) upstream of the wall, in the same window (sum m u^2 over its length, the "
             "particles below 2 b, from the frames), plus rho g b^2 / 2: the layer slows "
             "on its way, since the artificial viscosity (5) acts between it and the bed's dummy particles. The "
@@ -207,18 +215,119 @@ def _jet_section(jets: list[dict], out: Path) -> list[str]:
          "status"), rows) + ["![jet on a wall](jet.png)", ""]
 
 
+def _fmt(x, spec=".3f") -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def _order_row(name: str, hs, values, fit: dict, spec=".4f") -> tuple:
+    return (name, " / ".join(_fmt(v, spec) for v in values), _fmt(fit["p"], ".2f"), _fmt(fit["f0"], spec),
+            " / ".join(_fmt(e, "+.2e") for e in fit["err"]))
+
+
+def _orders_section(orders: dict, out: Path) -> list[str]:
+    """The observed orders: each quantity over dx at h = dx, and over h / dx at a fixed dx."""
+    from .metrics import fit_order
+    if not orders:
+        return []
+    hyd, hyd_h = orders.get("hydro", []), orders.get("hydro_h", [])
+    waves, l03, l03_h = orders.get("waves", []), orders.get("l03", []), orders.get("l03_h", [])
+    lines = ["## 5. Observed orders of convergence", "",
+             "Each quantity q at several resolutions, fitted by q(s) = q0 + C s^p (least squares over p; with three "
+             "values the fit is exact where such a p exists): p is the observed order, q0 the extrapolation to s = 0, "
+             "and 'q - q0' each value's distance from it. s is dx at h = dx (the paper's kernel), or h / dx at a "
+             "fixed dx (the kernel widened over the same particles, `numerics.h_over_dx`, with the wall layers that "
+             "cover its support). The front and the force have no exact value, so their q0 is the fit's; the "
+             "hydrostatic error and the period error are errors against exact answers (0 in the limit), so their "
+             "p is the order of the error itself.", ""]
+    rows, series = [], []
+
+    def add(name, runs, key, value, spec=".4f"):
+        runs = sorted(runs, key=lambda r: -r[key])
+        if len(runs) < 2:
+            return
+        hs, vs = [r[key] for r in runs], [value(r) for r in runs]
+        fit = fit_order(hs, vs)
+        rows.append(_order_row(name, hs, vs, fit, spec))
+        series.append((name, hs, vs, fit))
+
+    dx_of = lambda rs: " / ".join(f"{1000 * r['dx']:g}" for r in sorted(rs, key=lambda r: -r["dx"]))  # noqa: E731
+    if hyd:
+        add(f"hydrostatic: mean abs sensor error (dx = {dx_of(hyd)} mm)", hyd, "dx", lambda r: r["mean_err"])
+        add("hydrostatic: wall force Phi - 1", hyd, "dx", lambda r: r["Phi"] - 1.0)
+    if waves:
+        add(f"standing wave: period error (dx = {dx_of(waves)} mm)", waves, "dx", lambda r: r["period_error"])
+    if l03:
+        for i, T in enumerate(l03[0]["front_T"]):
+            add(f"lobovsky_03: front X at T = {T:g} (dx = {dx_of(l03)} mm)", l03, "dx", lambda r, i=i: r["X"][i])
+        add("lobovsky_03: phase-one force Phi", l03, "dx", lambda r: r["phase_one"])
+    if rows:
+        lines += ["**Over dx at h = dx**", ""] + table(("quantity", "values, coarse to fine", "order p", "q0",
+                                                          "q - q0"), rows)
+    rows_h = []
+    for name, runs, value in (("hydrostatic: mean abs sensor error", hyd_h, lambda r: r["mean_err"]),
+                              ("lobovsky_03: front X at T = 1", l03_h, lambda r: r["X"][0]),
+                              ("lobovsky_03: front X at T = 2", l03_h, lambda r: r["X"][-1]),
+                              ("lobovsky_03: phase-one force Phi", l03_h, lambda r: r["phase_one"])):
+        runs = sorted(runs, key=lambda r: r["h"] / r["dx"])
+        if runs:
+            rows_h.append((name, f"{1000 * runs[0]['dx']:g}",
+                           " / ".join(f"{r['h'] / r['dx']:.2g}: {_fmt(value(r), '.4f')}" for r in runs)))
+    if rows_h:
+        lines += ["**Over h / dx at a fixed dx**", ""] + table(("quantity", "dx mm", "h/dx: value"), rows_h)
+    if series:
+        with style():
+            fig, ax = figure(7.0, 3.8)
+            for name, hs, vs, fit in series:
+                err = np.abs(np.asarray(fit["err"], float))
+                if np.all(np.isfinite(err)) and np.all(err > 0):
+                    ax.loglog(np.asarray(hs) * 1000, err, "o-", lw=1.0,
+                              label=f"{name.split(' (')[0]}: p = {_fmt(fit['p'], '.2f')}")
+            ax.set_xlabel("dx (mm)")
+            ax.set_ylabel("|q - q0|")
+            ax.legend(frameon=False, fontsize=6)
+            save(fig, out / "orders.png")
+        lines += ["![orders](orders.png)", ""]
+    return lines
+
+
+def _sensitivity_section(sens: list[dict]) -> list[str]:
+    if not sens:
+        return []
+    base = sens[0]
+    rows = []
+    for r in sens:
+        rows.append((r["parameter"] or "as shipped", r["value"] or "-",
+                     *(_pct(r["P"][n], 0) for n in ("P1", "P2", "P3", "P4")),
+                     *(_pct(r["front_rel"].get(T, math.nan), 1) for T in (1.0, 1.5, 2.0)),
+                     _fmt(r["phase_one"], ".3f"), _pct(r["drift_end"], 2),
+                     _fmt(r["clinging"].get(CLING_WINDOWS[-1], {}).get("mean", math.nan), ".2f"), r["status"]))
+    return ["## 6. Sensitivities", "",
+            f"lobovsky_03 at dx = {1000 * base['dx']:g} mm ({round(0.6 / base['dx'])} x {round(0.3 / base['dx'])} "
+            f"particles) to T = {base['T_end']:.3g}, one parameter "
+            "changed at a time from the shipped scene. P1-P4: the first-impact peaks (P4: its later maximum) "
+            "against Lobovsky's event 5, both filtered at 5 ms, as in the configurations' report; the front against "
+            "the experiment's Table 1; the phase-one wall force Phi (the study's detector, tau_T = 0.028); the "
+            "energy drift at the end (of the initial potential energy); the particles clinging to the walls per frame "
+            f"at T = {CLING_WINDOWS[-1][0]:g}-{CLING_WINDOWS[-1][1]:g}.", ""] + table(
+        ("parameter", "value", "P1", "P2", "P3", "P4", "front T = 1", "T = 1.5", "T = 2", "Phi phase one",
+         "drift", "clinging", "status"), rows) + [""]
+
+
 def write_report(out: Path, energy: list[dict], split, waves: list[dict], films: list, quick: bool,
-                 jets: list[dict] = ()) -> Path:
+                 jets: list[dict] = (), orders: dict | None = None, sens: list[dict] = (),
+                 l06: list[dict] | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["# Verification: the energy budget, a standing wave, a film on a wall, a jet on a wall", "",
+    lines = ["# Verification: energy, a standing wave, a film and a jet on a wall, orders of convergence, "
+             "sensitivities", "",
              f"Written by `python tools/verify.py{' --quick' if quick else ''}` on {datetime.date.today()} at code "
              f"{code_version()}, on {platform.node()} ({platform.processor() or platform.machine()}). The runs: "
-             + ", ".join(sorted({rel_to_repo(Path(r['path']).parent) for r in waves}
-                                | {rel_to_repo(Path(r['budget'].path).parent) for r in energy if r.get('budget')}
-                                | {rel_to_repo(Path(r['path']).parent) for r in jets}))
+             + ", ".join(sorted({rel_to_repo(Path(r['path']).parent)
+                                 for r in [*waves, *jets, *sens, *(l06 or []), *sum((orders or {}).values(), [])]}
+                                | {rel_to_repo(Path(r['budget'].path).parent) for r in energy if r.get('budget')}))
              + ".", ""]
-    lines += (_energy_section(energy, split, out) + _wave_section(waves, out) + _film_section(films, out)
-              + _jet_section(list(jets), out))
+    lines += (_energy_section(energy, split, out, l06 or []) + _wave_section(waves, out) + _film_section(films, out)
+              + _jet_section(list(jets), out) + _orders_section(orders or {}, out)
+              + _sensitivity_section(list(sens)))
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
