@@ -398,6 +398,9 @@ def test_the_report_from_synthetic_runs_states_code_reuse_and_like_with_like(tmp
     recs = [_Rec(k, p, reused=(k != "fine")) for k, p in
             (("hyd", hyd), ("hydu", hyd_u), ("coarse", coarse), ("fine", fine), ("c0", coarse), ("l06", fine))]
     out = tmp_path / "report"
+    out.mkdir()
+    (out / "configurations.png").write_bytes(b"another report's figure")    # kept: not this report's
+    (out / "gauges.png").write_bytes(b"a stale figure of this report's")      # removed: no gauges this time
     path = report.write_report(d, recs, out, quick=True, command="test", commit="x", ensemble_dir=ens,
                                ensemble_csv=out / "ensemble.csv", log=lambda *a: None)
     text = path.read_text()
@@ -411,6 +414,8 @@ def test_the_report_from_synthetic_runs_states_code_reuse_and_like_with_like(tmp
     assert summary.count("**pass**") + summary.count("**MISS**") == sum(v is not None for v in d.marks.values())
     for png in ("like_with_like.png", "ensemble.png", "pressures_h300.png", "tau_sensitivity.png"):
         assert (out / png).is_file() and f"]({png})" in text
+    assert (out / "configurations.png").read_bytes() == b"another report's figure"
+    assert not (out / "gauges.png").exists() and "(gauges.png)" not in text
 
 
 # ----------------------------------------------------------------------------- the command

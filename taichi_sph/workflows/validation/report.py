@@ -831,7 +831,9 @@ def section_ensemble(R: Markdown, d: ValidationData, ensemble_dir: Path | None, 
     R("## 5. The ensemble of realisations", "")
     if ensemble_dir is None:
         R("No ensemble was given (`--ensemble DIR`: a directory of lobovsky_03 realisations, e.g. a sweep over "
-          "`numerics.seed`, `numerics.jitter`, `numerics.precision` and thread counts).", "")
+          "`numerics.seed`, `numerics.jitter`, `numerics.precision` and thread counts). The ensemble of the "
+          "recommended configuration, the gate from rest in ten realisations, is in the side by side of the "
+          "configurations ([configurations.md](configurations.md), `--configurations DIR`).", "")
         return
     if not d.ensemble:
         R(f"`{ensemble_dir}` holds no finished run.", "")
@@ -1004,6 +1006,12 @@ def section_reproduce(R: Markdown) -> None:
 
 
 # ============================================================================ the report
+#: Every figure :func:`draw_figures` may draw (those it does not draw this time are removed)
+REPORT_FIGURES = ("hydrostatic.png", "tau_sensitivity.png", "like_with_like.png", "convergence.png", "surge_front.png",
+                  "gauges.png", "pressures_h300.png", "pressures_h600.png", "sound_speed.png", "wall_force.png",
+                  "ensemble.png")
+
+
 def draw_figures(d: ValidationData, out_dir: Path) -> dict:
     """Every figure of the report into ``out_dir``, in the reports' style; their paths by key."""
     with style():
@@ -1041,8 +1049,8 @@ def write_report(d: ValidationData, records: Sequence, out_dir: Path, *, labels:
     """Draw the figures and write ``out_dir/REPORT.md``; return its path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for old in out_dir.glob("*.png"):
-        old.unlink()
+    for name in REPORT_FIGURES:           # this report's figures only: the folder keeps the others'
+        (out_dir / name).unlink(missing_ok=True)
     fig = draw_figures(d, out_dir)
 
     R = Markdown()
