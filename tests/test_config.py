@@ -140,6 +140,10 @@ def test_a_moving_column_starts_at_its_speed_and_sets_the_sound_speed():
     v = build_particles(fast).fluid_v
     np.testing.assert_array_equal(v, np.tile([30.0, 0.0], (len(v), 1)))
     assert loads_scene(fast.to_toml()).column.velocity_x == 30.0
+    # a moving layer may be one particle deep; a column at rest needs 4 across
+    assert loads_scene(base, ["column.velocity_x=2", "column.height=0.02"]).column.height == 0.02
+    with pytest.raises(ConfigError, match="column.height"):
+        loads_scene(base, ["column.height=0.02"])
 
 
 # ----------------------------------------------------------------------------- hostile input

@@ -24,10 +24,11 @@ DIMENSIONS = (2, 3)
 PRECISIONS = ("f32", "f64")
 WALL_MASS_MODES = ("density", "rest")           # m_w = rho_w V (the paper) or rho0 V
 DENSITY_DIFFUSION_MODES = ("none", "molteni", "fourtakas")
-WALL_SLIP_MODES = ("free", "no_slip")
-GATE_WALL_ACCELERATION = ("normal", "full")     # how eq. (7) takes the accelerating gate's a_w           # free slip (the paper) or no slip (Adami et al. 2012)
+WALL_SLIP_MODES = ("free", "no_slip")          # free slip (the paper) or no slip (Adami et al. 2012)
+GATE_WALL_ACCELERATION = ("normal", "full")     # how eq. (7) takes the accelerating gate's a_w
 VISCOUS_DT_FACTOR = 0.125     # the laminar term's time step limit, dt <= 0.125 h^2 / nu (Morris et al. 1997)
 MIN_PARTICLES_ACROSS = 4      # fewer particles across the column than this cannot resolve it
+MIN_LAYER_PARTICLES = 1       # a column that starts moving (column.velocity_x) is a layer: one row may be the point
 PERIODIC_MIN_CELLS = 8        # h: a periodic z narrower than the neighbour stencil (7 cells of 1.1 h) would
                               # meet itself
 CFL_MAX = 0.3                 # the largest CFL number of eq. (13) with which every violent case of the scan
@@ -901,9 +902,10 @@ def _check_consistency(s: Scene) -> None:
                           f"column's height ('column.height' = {c.height} m) of it and below the top of the walls "
                           f"('tank.height' = {t.height} m)")
     for key, size in (("column.width", c.width), ("column.height", c.height)):
-        if size / n.dx < MIN_PARTICLES_ACROSS - 1e-9:
+        least = MIN_LAYER_PARTICLES if key == "column.height" and c.velocity_x else MIN_PARTICLES_ACROSS
+        if size / n.dx < least - 1e-9:
             raise ConfigError(f"'numerics.dx' = {n.dx} m gives {size / n.dx:.1f} particles across "
-                              f"'{key}' = {size} m; at least {MIN_PARTICLES_ACROSS} are needed")
+                              f"'{key}' = {size} m; at least {least} are needed")
     cfl_max = cfl_limit(n)
     if n.cfl > cfl_max:
         more = "" if cfl_max >= CFL_MAX_WALL_OPTION else (
