@@ -11,6 +11,12 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # would evict what the next one needs and compile it all again; 1 GiB keeps a run's kernels. The
 # subprocesses of the tests inherit it. Set the variable to choose another size.
 os.environ.setdefault("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES", str(1 << 30))
+# Under pytest-xdist each worker runs its Taichi on its share of the cores (a run that names no
+# thread count, in this process or in a subprocess): two workers of two threads each on two cores
+# would make every parallel loop wait for a thread the other worker's run holds.
+_workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
+if _workers > 1:
+    os.environ.setdefault("TAICHI_SPH_THREADS", str(max(1, (os.cpu_count() or 1) // _workers)))
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"

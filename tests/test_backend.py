@@ -6,6 +6,7 @@ the backend that runs computes what numpy computes, at the precision and thread 
 rest of the test session, so every check that needs other arguments than the session's
 (cpu, f32) runs in a child process of its own."""
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -226,3 +227,20 @@ def test_the_source_memo_reuses_taichis_texts_and_keeps_its_error_messages(ti_cp
     assert "^" in messages[0]                                       # the caret under the bad node
     from taichi.lang import kernel_impl
     assert kernel_impl.getsourcelines(_kernel_with_a_bad_name)[0][0].startswith("def _kernel_with_a_bad_name")
+
+
+def test_the_thread_count_of_a_run_that_names_none_comes_from_the_environment(ti_cpu, monkeypatch):
+    """TAICHI_SPH_THREADS: unset or empty, every core; a whole number >= 1, that many (as the
+    suite's workers run: each its share of the cores); anything else, an error naming it."""
+    from taichi_sph.core import backend
+    expected = backend.threads_from_env()
+    assert ti_cpu["threads"] == (expected or os.cpu_count())
+    for value, threads in (("", None), (" 3 ", 3), ("1", 1)):
+        monkeypatch.setenv(backend.THREADS_ENV, value)
+        assert backend.threads_from_env() == threads
+    monkeypatch.delenv(backend.THREADS_ENV)
+    assert backend.threads_from_env() is None
+    for bad in ("0", "-2", "two", "1.5"):
+        monkeypatch.setenv(backend.THREADS_ENV, bad)
+        with pytest.raises(backend.BackendError, match=backend.THREADS_ENV):
+            backend.threads_from_env()

@@ -27,6 +27,9 @@ FAST_MATH = False
 # of particles a task (``loops.py``).
 CPU_SHARES_PER_THREAD = False
 CPU_TASK_ITEMS = 64
+#: The CPU threads of a run that names none (``threads=None``, no ``--threads``): this variable if
+#: set, else every core. Several runs side by side (a test suite's workers) set it to their share.
+THREADS_ENV = "TAICHI_SPH_THREADS"
 _started: dict | None = None
 
 
@@ -40,14 +43,31 @@ def _arch_list(ti, arch: str):
     return table[arch]
 
 
+def threads_from_env() -> int | None:
+    """The thread count of :data:`THREADS_ENV` (None where it is unset or empty)."""
+    value = os.environ.get(THREADS_ENV, "").strip()
+    if not value:
+        return None
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise BackendError(f"{THREADS_ENV}={value!r}: give a whole number of CPU threads, at least 1")
+    return n
+
+
 def init(arch: str = "cpu", precision: str = "f32", threads: int | None = None,
          debug: bool = False, quiet: bool = True) -> dict:
     """Start Taichi once per process; return a dict describing what actually runs.
 
-    Calling it again with the same arguments is a no-op; with different ones it restarts
-    Taichi (fields and kernels of the old runtime become invalid).
+    ``threads`` None: :data:`THREADS_ENV`'s count, else every core. Calling it again with the
+    same arguments is a no-op; with different ones it restarts Taichi (fields and kernels of the
+    old runtime become invalid).
     """
     global _started
+    if threads is None:
+        threads = threads_from_env()
     if arch not in ARCHES:
         raise BackendError(f"unknown arch {arch!r}; choose one of {', '.join(ARCHES)}")
     if precision not in ("f32", "f64"):
