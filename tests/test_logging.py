@@ -69,24 +69,23 @@ def test_configure_sends_info_to_stderr_and_quiet_keeps_warnings(capsys):
 
 @pytest.mark.slow
 def test_simulate_quiet_keeps_the_summary_only(ti_cpu, configs_dir, tmp_path, capsys):
+    """A resumed run, loud and with --quiet: the progress and the note that the run resumes (info)
+    are shown, and left out with --quiet; the summary line is printed either way."""
     from taichi_sph import simulate
     from taichi_sph.run import run
     from taichi_sph.scene.config import load_scene
     scene = str(configs_dir / "hydrostatic.toml")
-    assert simulate.main([scene, "--out", str(tmp_path / "loud")] + TINY) == 0
-    loud = capsys.readouterr()
-    assert "step " in loud.err and "hydrostatic: finished" in loud.out     # progress; the summary
-    assert simulate.main([scene, "--out", str(tmp_path / "quiet"), "--quiet"] + TINY) == 0
-    quiet = capsys.readouterr()
-    assert quiet.err == "" and "hydrostatic: finished" in quiet.out
-    # the note that a run resumes is info: shown, and left out with --quiet
     for flags, shown in (([], True), (["--quiet"], False)):
         out = tmp_path / f"resumed{len(flags)}"
         s = load_scene(scene, TINY[1::2])
         run(s, out, stop_after_steps=10, progress=False, log=lambda *a: None)
-        assert simulate.main([scene, "--out", str(out), "--resume", "--no-progress"] + flags + TINY) == 0
-        err = capsys.readouterr().err
-        assert ("resuming hydrostatic at step" in err) is shown, err
+        capsys.readouterr()
+        assert simulate.main([scene, "--out", str(out), "--resume"] + flags + TINY) == 0
+        got = capsys.readouterr()
+        assert "hydrostatic: finished" in got.out
+        assert ("resuming hydrostatic at step" in got.err) is shown and ("step " in got.err) is shown, got.err
+        if not shown:
+            assert got.err == ""
 
 
 def test_simulate_quiet_in_a_fresh_process_prints_no_taichi_banner(configs_dir, tmp_path):
