@@ -14,7 +14,7 @@ SCENE = ["--set", "numerics.dx=0.03", "--set", "time.t_end=0.06", "--set", "outp
 def small_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "run"
     res = subprocess.run([sys.executable, "-m", "taichi_sph.simulate", str(CONFIGS / "lobovsky_03.toml"),
-                          "--out", str(out), "--no-progress", "--threads", "2", *SCENE],
+                          "--out", str(out), "--no-progress", *SCENE],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-2000:]
     return out / "run.h5"
@@ -33,7 +33,7 @@ def test_benchmark_reports_every_figure_from_a_frame_in_motion(small_run):
     r = _bench("--from-run", str(small_run), "--at", "0.04")
     assert r["start_time_s"] == pytest.approx(0.04, abs=0.011)
     assert r["n_fluid"] > 0 and r["n_wall"] > 0 and r["mean_neighbours"] > 15
-    assert r["stable"] and r["graphs"] and r["threads"] == 2
+    assert r["stable"] and r["graphs"] and r["threads"] == 2      # the benchmark's documented default
     assert not r["multistep"] and r["steps_per_launch"] == 1       # too small to share a launch
     assert r["blocks"] == {"stream": 2048, "pairs": 512}           # loops.loop_blocks on the CPU
     assert r["steps"] == 20 and len(r["chunk_step_ms"]) == 5

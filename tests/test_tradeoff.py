@@ -78,7 +78,7 @@ def test_the_csv_keeps_the_committed_columns():
 def test_quick_end_to_end(tmp_path, exp):
     out = tmp_path / "out"
     cmd = [sys.executable, str(REPO / "tools" / "tradeoff.py"), "--quick", "--runs", str(tmp_path / "runs"),
-           "--out", str(out), "--bench-steps", "0", "--threads", "2"]
+           "--out", str(out), "--bench-steps", "0"]
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert (out / "tradeoff.png").stat().st_size > 1000

@@ -456,7 +456,7 @@ def test_options_defaults_write_nothing_into_renders(tmp_path, capsys):
 def test_validate_quick_end_to_end(tmp_path):
     runs = tmp_path / "runs"
     env = dict(os.environ, MPLBACKEND="Agg", TI_SKIP_VERSION_CHECK="ON")
-    base = [sys.executable, str(REPO / "tools" / "validate.py"), "--quick", "--arch", "cpu", "--threads", "2",
+    base = [sys.executable, str(REPO / "tools" / "validate.py"), "--quick", "--arch", "cpu",
             "--runs", str(runs)]
     r = subprocess.run(base, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]

@@ -388,7 +388,7 @@ def test_options_write_nothing_into_renders(tmp_path, capsys):
 def test_validate3d_quick_end_to_end(tmp_path):
     runs = tmp_path / "runs"
     env = dict(os.environ, MPLBACKEND="Agg", TI_SKIP_VERSION_CHECK="ON")
-    base = [sys.executable, str(REPO / "tools" / "validate3d.py"), "--quick", "--threads", "2", "--runs", str(runs)]
+    base = [sys.executable, str(REPO / "tools" / "validate3d.py"), "--quick", "--runs", str(runs)]
     r = subprocess.run(base, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     report_md = (runs / "report" / "REPORT.md").read_text()
