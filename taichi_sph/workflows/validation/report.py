@@ -1003,6 +1003,8 @@ def section_reproduce(R: Markdown) -> None:
       "into `renders/`. Options: `--arch`, `--threads` (of the runs it computes), `--runs DIR`, `--reuse "
       "same-code|any|never`, `--no-rerun-unstable`, `--tau TAU_T` (instead of the default; the report says so), "
       "`--l06-dx`, `--report-only` (compute nothing).", "")
+    R("Dated notes of earlier runs, which this report does not recompute (the ensemble of the paper's set-up, the "
+      "round-off band of a single run), are kept beside it in `NOTES.md` where the folder has one.", "")
 
 
 # ============================================================================ the report
