@@ -321,9 +321,9 @@ def write_report(out: Path, energy: list[dict], split, waves: list[dict], films:
              "sensitivities", "",
              f"Written by `python tools/verify.py{' --quick' if quick else ''}` on {datetime.date.today()} at code "
              f"{code_version()}, on {platform.node()} ({platform.processor() or platform.machine()}). The runs: "
-             + ", ".join(sorted({rel_to_repo(Path(r['path']).parent)
-                                 for r in [*waves, *jets, *sens, *(l06 or []), *sum((orders or {}).values(), [])]}
-                                | {rel_to_repo(Path(r['budget'].path).parent) for r in energy if r.get('budget')}))
+             + ", ".join(sorted({rel_to_repo(Path(r["path"] if "path" in r else r["budget"].path).parent)
+                                 for r in [*waves, *jets, *sens, *(l06 or []), *energy,
+                                           *sum((orders or {}).values(), [])] if "path" in r or r.get("budget")}))
              + ".", ""]
     lines += (_energy_section(energy, split, out, l06 or []) + _wave_section(waves, out) + _film_section(films, out)
               + _jet_section(list(jets), out) + _orders_section(orders or {}, out)
