@@ -2,13 +2,25 @@
 import re
 
 from taichi_sph.workflows.verification.command import main
-from taichi_sph.workflows.verification.metrics import observed_order
+from taichi_sph.workflows.verification.metrics import fit_order, observed_order
 
 
 def test_observed_order():
     assert observed_order([0.02, 0.01], [0.04, 0.01]) == [2.0]
     o = observed_order([0.02, 0.01, 0.005], [0.01, -0.005, 0.002])
     assert o[0] != o[0] and o[1] != o[1]                     # a sign change: no order (NaN)
+
+
+def test_fit_order_finds_the_order_and_the_limit():
+    import numpy as np
+    h = np.array([0.02, 0.01, 0.006, 0.003])
+    free = fit_order(h, 0.43 + 3.0 * h ** 1.5)                 # no exact answer: q0 fitted too
+    assert abs(free["p"] - 1.5) < 0.011 and abs(free["f0"] - 0.43) < 1e-3 and free["converges"]
+    err = fit_order(h, -2.0 * h ** 2, exact=0.0)               # an error: q0 = 0, log-log
+    assert abs(err["p"] - 2.0) < 1e-9 and err["C"] < 0 and err["converges"]
+    assert not fit_order(h, [0.005, 0.004, 0.006, 0.007], exact=0.0)["converges"]   # grows as dx falls
+    assert fit_order(h, [0.01, -0.005, 0.002, 0.001], exact=0.0)["p"] != fit_order(h, h, 0.0)["p"]  # NaN
+    assert not fit_order(h[:2], [1.0, 2.0])["converges"]      # too few values for a free q0
 
 
 def test_the_quick_report_has_every_item_and_its_figures(ti_cpu, tmp_path, capsys):

@@ -129,17 +129,33 @@ def jet_metrics(path) -> dict:
 ORDER_P = np.linspace(0.1, 4.0, 391)
 
 
-def fit_order(h, f) -> dict:
-    """The observed order of a quantity over resolutions: f(h) = f0 + C h^p fitted by least squares
-    (for each p of ORDER_P, f0 and C linear; the p of the least residual). With three values the fit
-    is exact where such a p exists. Returns p, f0 (the extrapolation to h = 0), C, the rms residual,
-    and the error of each value against f0 (NaN throughout with fewer than three finite values)."""
+def fit_order(h, f, exact: float | None = None) -> dict:
+    """The observed order of a quantity over resolutions: f(h) = f0 + C h^p fitted by least squares.
+
+    With ``exact`` (the answer the quantity must reach, e.g. 0 for an error) f0 is that value and
+    log |f - f0| = log |C| + p log h is fitted (all values on one side of it); without, f0 is fitted
+    too (for each p of ORDER_P, f0 and C linear; the p of the least residual; with three values the
+    fit is exact where such a p exists). ``converges``: p > 0 lies inside ORDER_P's range (a p at its
+    ends says the values do not follow the law there). Returns p, f0, C, the rms residual, each
+    value's distance from f0 (NaN throughout with fewer than three finite values, or with ``exact``
+    where the values lie on both sides of it)."""
     h, f = np.asarray(h, float), np.asarray(f, float)
     ok = np.isfinite(h) & np.isfinite(f) & (h > 0)
-    nan = {"p": math.nan, "f0": math.nan, "C": math.nan, "rms": math.nan, "err": [math.nan] * len(f)}
-    if ok.sum() < 3:
+    nan = {"p": math.nan, "f0": math.nan if exact is None else float(exact), "C": math.nan, "rms": math.nan,
+           "err": [math.nan] * len(f), "converges": False}
+    if ok.sum() < (2 if exact is not None else 3):
         return nan
     hs, fs = h[ok], f[ok]
+    if exact is not None:
+        d = fs - exact
+        if not (np.all(d > 0) or np.all(d < 0)):
+            return nan
+        A = np.stack([np.ones_like(hs), np.log(hs)], axis=1)
+        (logc, p), *_ = np.linalg.lstsq(A, np.log(np.abs(d)), rcond=None)
+        C = float(np.sign(d[0]) * np.exp(logc))
+        rms = float(np.sqrt(np.mean((exact + C * hs ** p - fs) ** 2)))
+        return {"p": float(p), "f0": float(exact), "C": C, "rms": rms, "err": [float(x - exact) for x in f],
+                "converges": bool(p > 0)}
     best = None
     for p in ORDER_P:
         A = np.stack([np.ones_like(hs), hs ** p], axis=1)
@@ -148,7 +164,8 @@ def fit_order(h, f) -> dict:
         if best is None or rms < best[0]:
             best = (rms, float(p), float(coef[0]), float(coef[1]))
     rms, p, f0, C = best
-    return {"p": p, "f0": f0, "C": C, "rms": rms, "err": [float(x - f0) for x in f]}
+    inside = ORDER_P[0] < p < ORDER_P[-1]
+    return {"p": p, "f0": f0, "C": C, "rms": rms, "err": [float(x - f0) for x in f], "converges": bool(inside)}
 
 
 def hydro_metrics(path) -> dict:

@@ -220,7 +220,8 @@ def _fmt(x, spec=".3f") -> str:
 
 
 def _order_row(name: str, hs, values, fit: dict, spec=".4f") -> tuple:
-    return (name, " / ".join(_fmt(v, spec) for v in values), _fmt(fit["p"], ".2f"), _fmt(fit["f0"], spec),
+    p = _fmt(fit["p"], ".2f") if fit["converges"] else f"none ({_fmt(fit['p'], '.2f')})"
+    return (name, " / ".join(_fmt(v, spec) for v in values), p, _fmt(fit["f0"], spec),
             " / ".join(_fmt(e, "+.2e") for e in fit["err"]))
 
 
@@ -234,28 +235,30 @@ def _orders_section(orders: dict, out: Path) -> list[str]:
     lines = ["## 5. Observed orders of convergence", "",
              "Each quantity q at several resolutions, fitted by q(s) = q0 + C s^p (least squares over p; with three "
              "values the fit is exact where such a p exists): p is the observed order, q0 the extrapolation to s = 0, "
-             "and 'q - q0' each value's distance from it. s is dx at h = dx (the paper's kernel), or h / dx at a "
+             "and 'q - q0' each value's distance from it ('none': the values do not follow such a law over "
+             "these resolutions; the fitted p in brackets). s is dx at h = dx (the paper's kernel), or h / dx at a "
              "fixed dx (the kernel widened over the same particles, `numerics.h_over_dx`, with the wall layers that "
              "cover its support). The front and the force have no exact value, so their q0 is the fit's; the "
-             "hydrostatic error and the period error are errors against exact answers (0 in the limit), so their "
-             "p is the order of the error itself.", ""]
+             "hydrostatic errors and the period error are errors against exact answers, so q0 = 0 and p is the "
+             "order of the error itself (log |q| against log dx).", ""]
     rows, series = [], []
 
-    def add(name, runs, key, value, spec=".4f"):
+    def add(name, runs, key, value, spec=".4f", exact=None):
         runs = sorted(runs, key=lambda r: -r[key])
         if len(runs) < 2:
             return
         hs, vs = [r[key] for r in runs], [value(r) for r in runs]
-        fit = fit_order(hs, vs)
+        fit = fit_order(hs, vs, exact)
         rows.append(_order_row(name, hs, vs, fit, spec))
         series.append((name, hs, vs, fit))
 
     dx_of = lambda rs: " / ".join(f"{1000 * r['dx']:g}" for r in sorted(rs, key=lambda r: -r["dx"]))  # noqa: E731
     if hyd:
-        add(f"hydrostatic: mean abs sensor error (dx = {dx_of(hyd)} mm)", hyd, "dx", lambda r: r["mean_err"])
-        add("hydrostatic: wall force Phi - 1", hyd, "dx", lambda r: r["Phi"] - 1.0)
+        add(f"hydrostatic: mean abs sensor error (dx = {dx_of(hyd)} mm)", hyd, "dx", lambda r: r["mean_err"], exact=0.0)
+        add("hydrostatic: wall force Phi - 1", hyd, "dx", lambda r: r["Phi"] - 1.0, exact=0.0)
     if waves:
-        add(f"standing wave: period error (dx = {dx_of(waves)} mm)", waves, "dx", lambda r: r["period_error"])
+        add(f"standing wave: period error (dx = {dx_of(waves)} mm)", waves, "dx", lambda r: r["period_error"],
+            exact=0.0)
     if l03:
         for i, T in enumerate(l03[0]["front_T"]):
             add(f"lobovsky_03: front X at T = {T:g} (dx = {dx_of(l03)} mm)", l03, "dx", lambda r, i=i: r["X"][i])
@@ -264,9 +267,10 @@ def _orders_section(orders: dict, out: Path) -> list[str]:
         lines += ["**Over dx at h = dx**", ""] + table(("quantity", "values, coarse to fine", "order p", "q0",
                                                           "q - q0"), rows)
     rows_h = []
+    at_T = lambda r, T: r["X"][list(r["front_T"]).index(T)]  # noqa: E731
     for name, runs, value in (("hydrostatic: mean abs sensor error", hyd_h, lambda r: r["mean_err"]),
-                              ("lobovsky_03: front X at T = 1", l03_h, lambda r: r["X"][0]),
-                              ("lobovsky_03: front X at T = 2", l03_h, lambda r: r["X"][-1]),
+                              ("lobovsky_03: front X at T = 1", l03_h, lambda r: at_T(r, 1.0)),
+                              ("lobovsky_03: front X at T = 2", l03_h, lambda r: at_T(r, 2.0)),
                               ("lobovsky_03: phase-one force Phi", l03_h, lambda r: r["phase_one"])):
         runs = sorted(runs, key=lambda r: r["h"] / r["dx"])
         if runs:
