@@ -191,7 +191,7 @@ def dam_break_metrics(path) -> dict:
     return {"path": path, "dx": sig.dx, "h": float(sig.attrs.get("h", sig.dx)), "n_fluid": sig.n_fluid,
             "front_T": tuple(FRONT_T), "X": [float(x) for x in front_at(*sig.front(), FRONT_T)],
             "T_end": float(sig.T[-1]), "phase_one": float(ph.value), "phase_one_kind": ph.kind,
-            "drift_end": e.get("drift_end", math.nan),
+            "drift_end": e.get("drift_end", math.nan), "message": str(sig.attrs.get("message", "")),
             "clinging": e["clinging"], "wall_s": sig.wall_time}
 
 

@@ -314,7 +314,10 @@ def _sensitivity_section(sens: list[dict]) -> list[str]:
             "energy drift at the end (of the initial potential energy); the particles clinging to the walls per frame "
             f"at T = {CLING_WINDOWS[-1][0]:g}-{CLING_WINDOWS[-1][1]:g}.", ""] + table(
         ("parameter", "value", "P1", "P2", "P3", "P4", "front T = 1", "T = 1.5", "T = 2", "Phi phase one",
-         "drift", "clinging", "status"), rows) + [""]
+         "drift", "clinging", "status"), rows) + [""] + [
+        f"- {r['parameter']} = {r['value'].split(' ')[0]} stopped: {r['message'].split(';')[0]}; its values are those "
+        f"up to then (P4's later maximum, the drift and the clinging over the run it has)." for r in sens
+        if r["status"] != "finished" and r["message"]] + [""]
 
 
 def write_report(out: Path, energy: list[dict], split, waves: list[dict], films: list, quick: bool,
