@@ -272,7 +272,11 @@ def test_sigkill_at_random_moments_leaves_a_readable_complete_file(reference, tm
     report = []
     for i in range(KILLS):
         out = tmp_path / f"run{i}"
-        proc = subprocess.Popen(cli(out), cwd=REPO, env=ENV, stdout=subprocess.DEVNULL,
+        # killed during start-up, a process may hold the lock of Taichi's offline cache of compiled
+        # kernels, which would then stay locked for every later process (each compiling everything
+        # again, and warning so): that one gets a cache of its own
+        env = dict(ENV, TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path / "ticache")) if i == 0 else ENV
+        proc = subprocess.Popen(cli(out), cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         seen = (0, 0)
         if i == 0:
