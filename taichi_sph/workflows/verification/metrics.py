@@ -18,6 +18,8 @@ CLING_WINDOWS = ((2.0, 4.0), (6.0, 8.0))
 #: The issue's aims
 AIM_DRIFT = 0.01             # of the initial potential energy, over a whole lobovsky_03 run
 AIM_PERIOD = 0.02            # the standing wave's period against linear theory
+AIM_JET = 0.05               # the jet's force against the momentum balance, from AIM_JET_LAYERS thick
+AIM_JET_LAYERS = 4
 #: The jet's steady window: the middle of the time the layer feeds the wall (fractions of width / U
 #: after the impact), clear of the impact's transient and of the layer's thinning rear
 JET_WINDOW = (0.2, 0.6)
@@ -195,18 +197,25 @@ def dam_break_metrics(path) -> dict:
             "clinging": e["clinging"], "wall_s": sig.wall_time}
 
 
+#: the impulse window (in T from each sensor's raw onset) of the sensitivities' table
+SENSITIVITY_IMPULSE_T = 0.2
+
+
 def sensitivity_metrics(runs) -> list[dict]:
     """(parameter, value, record) of :func:`plan.sensitivity_runs`, each measured as the validation
-    measures a configuration (the peaks filtered alike with Lobovsky's record at 5 ms, the front
-    against Table 1) and as :func:`dam_break_metrics`."""
+    measures a configuration (the peaks filtered alike with Lobovsky's record at 5 ms, the raw
+    impulses over SENSITIVITY_IMPULSE_T, the front against Table 1) and as :func:`dam_break_metrics`."""
     from ...analysis.reference import load_lobovsky_waterlevels
-    from ...analysis.validation import Experiment
+    from ...analysis.validation import Experiment, rel
     from ..validation.metrics import configuration_run
     exp, levels = Experiment.load(), load_lobovsky_waterlevels()
+    exp_imp = exp.impulses()
     out = []
     for label, value, rec in runs:
         c = configuration_run(rec.path, rec.request.name, exp, levels)
         out.append({"parameter": label, "value": value, "name": rec.request.name, "status": rec.status,
                     "P": {n: c.diff(n) for n in ("P1", "P2", "P3", "P4")}, "front_rel": c.front_rel,
+                    "I": {n: rel(c.impulses[n][SENSITIVITY_IMPULSE_T], exp_imp[n][SENSITIVITY_IMPULSE_T])
+                          for n in ("P1", "P2", "P3") if n in c.impulses and n in exp_imp},
                     **dam_break_metrics(rec.path)})
     return out

@@ -12,8 +12,8 @@ from ...provenance import code_version
 from ...report import rel_to_repo
 from ...report.figures import figure, save, style
 from ...report.markdown import table
-from .metrics import (AIM_DRIFT, AIM_PERIOD, CLING_WINDOWS, JET_SLAB_GAP, JET_SLAB_LAYERS, JET_SLAB_LENGTH, JET_WINDOW,
-                      observed_order)
+from .metrics import (AIM_DRIFT, AIM_JET, AIM_JET_LAYERS, AIM_PERIOD, CLING_WINDOWS, JET_SLAB_GAP, JET_SLAB_LAYERS, JET_SLAB_LENGTH, JET_WINDOW,
+                      SENSITIVITY_IMPULSE_T, observed_order)
 
 
 def _pct(x, nd=3) -> str:
@@ -212,7 +212,21 @@ def _jet_section(jets: list[dict], out: Path) -> list[str]:
             "pressure where they see less than half a wetted wall's fluid support, which a layer one or two "
             "particles deep can be.", ""] + table(
         ("b (dx)", "wall", "F / theory", "sd / theory", "arriving speed / U", "F / arriving", "corner p / theory",
-         "status"), rows) + ["![jet on a wall](jet.png)", ""]
+         "status"), rows) + _jet_aim(jets) + ["![jet on a wall](jet.png)", ""]
+
+
+def _jet_aim(jets: list[dict]) -> list[str]:
+    """The aim, the force within AIM_JET of the momentum balance from AIM_JET_LAYERS thick, per
+    layer as shipped: against the nominal rho U^2 b and against the flux that arrives."""
+    thick = [r for r in jets if r["layers"] >= AIM_JET_LAYERS and r["support_min"] > 0]
+    if not thick:
+        return []
+    ok = lambda x: "within" if abs(x - 1.0) <= AIM_JET else "outside"  # noqa: E731
+    parts = [f"{r['layers']} dx: {_pct(r['F_ratio'] - 1.0, 1)} against rho U^2 b + rho g b^2 / 2 ({ok(r['F_ratio'])}), "
+             f"{_pct(r['F_arriving_ratio'] - 1.0, 1)} against the arriving flux ({ok(r['F_arriving_ratio'])})"
+             for r in thick]
+    return [f"**Aim: the force within {100 * AIM_JET:g} % from {AIM_JET_LAYERS} dx thick** (as shipped): "
+            + "; ".join(parts) + ".", ""]
 
 
 def _fmt(x, spec=".3f") -> str:
@@ -302,6 +316,7 @@ def _sensitivity_section(sens: list[dict]) -> list[str]:
     for r in sens:
         rows.append((r["parameter"] or "as shipped", r["value"] or "-",
                      *(_pct(r["P"][n], 0) for n in ("P1", "P2", "P3", "P4")),
+                     *(_pct(r["I"].get(n, math.nan), 0) for n in ("P1", "P2", "P3")),
                      *(_pct(r["front_rel"].get(T, math.nan), 1) for T in (1.0, 1.5, 2.0)),
                      _fmt(r["phase_one"], ".3f"), _pct(r["drift_end"], 2),
                      _fmt(r["clinging"].get(CLING_WINDOWS[-1], {}).get("mean", math.nan), ".2f"), r["status"]))
@@ -309,11 +324,14 @@ def _sensitivity_section(sens: list[dict]) -> list[str]:
             f"lobovsky_03 at dx = {1000 * base['dx']:g} mm ({round(0.6 / base['dx'])} x {round(0.3 / base['dx'])} "
             f"particles) to T = {base['T_end']:.3g}, one parameter "
             "changed at a time from the shipped scene. P1-P4: the first-impact peaks (P4: its later maximum) "
-            "against Lobovsky's event 5, both filtered at 5 ms, as in the configurations' report; the front against "
+            "against Lobovsky's event 5, both filtered at 5 ms, as in the configurations' report; "
+            f"I{SENSITIVITY_IMPULSE_T:g}: the impulses of P1-P3 over {SENSITIVITY_IMPULSE_T:g} in T from each sensor's "
+            "raw onset against the experiment's, raw on both sides (the validation report's); the front against "
             "the experiment's Table 1; the phase-one wall force Phi (the study's detector, tau_T = 0.028); the "
             "energy drift at the end (of the initial potential energy); the particles clinging to the walls per frame "
             f"at T = {CLING_WINDOWS[-1][0]:g}-{CLING_WINDOWS[-1][1]:g}.", ""] + table(
-        ("parameter", "value", "P1", "P2", "P3", "P4", "front T = 1", "T = 1.5", "T = 2", "Phi phase one",
+        ("parameter", "value", "P1", "P2", "P3", "P4", f"I{SENSITIVITY_IMPULSE_T:g} P1", "P2", "P3", "front T = 1",
+         "T = 1.5", "T = 2", "Phi phase one",
          "drift", "clinging", "status"), rows) + [""] + [
         f"- {r['parameter']} = {r['value'].split(' ')[0]} stopped: {r['message'].split(';')[0]}; its values are those "
         f"up to then (P4's later maximum, the drift and the clinging over the run it has)." for r in sens
