@@ -3,7 +3,9 @@ the ratios, the table, the parsers of the peer's output and the reuse of kept re
 import importlib.util
 import json
 import math
+import subprocess
 import sys
+import textwrap
 import time
 
 import pytest
@@ -211,14 +213,25 @@ HOG = f"import time; b = b'x' * ({HOG_MIB} << 20); time.sleep(0.05)"
 
 
 def test_peak_memory_is_the_childs_largest_resident_set_grandchildren_included(tmp_path):
-    small = cmp.run_measured([sys.executable, "-c", "pass"])
-    assert 1 < small.peak_rss_mib < 100                    # an interpreter's start-up
-    big = cmp.run_measured([sys.executable, "-c", HOG])
-    assert HOG_MIB <= big.peak_rss_mib < HOG_MIB + 100
+    """Measured from a small process, as the tool runs (a child's resident set counts what it
+    shared with its parent before exec, so a test worker with Taichi loaded would inflate it)."""
     script = tmp_path / "hog.py"
     script.write_text(HOG)
-    nested = cmp.run_measured(["sh", "-c", f'"{sys.executable}" "{script}"'])   # the shell stays small
-    assert HOG_MIB <= nested.peak_rss_mib < HOG_MIB + 100
+    probe = tmp_path / "probe.py"
+    probe.write_text(textwrap.dedent(f"""
+        import json, sys
+        sys.path.insert(0, {str(REPO / "tools")!r})
+        import compare_dualsphysics as cmp
+        runs = [[sys.executable, "-c", "pass"], [sys.executable, {str(script)!r}],
+                ["sh", "-c", '"{{}}" "{{}}"'.format(sys.executable, {str(script)!r})]]
+        print(json.dumps([cmp.run_measured(c).peak_rss_mib for c in runs]))
+    """))
+    res = subprocess.run([sys.executable, str(probe)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    small, big, nested = json.loads(res.stdout.strip().splitlines()[-1])
+    assert 1 < small < 100                                 # an interpreter's start-up
+    assert HOG_MIB <= big < HOG_MIB + 100
+    assert HOG_MIB <= nested < HOG_MIB + 100               # the shell stays small; its child counts
 
 
 def test_peak_memory_in_the_table_and_unknown_for_an_older_kept_result():

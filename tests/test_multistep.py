@@ -114,5 +114,5 @@ def test_small_scenes_and_more_threads_than_cores_keep_one_launch_a_step(ti_cpu,
     assert s.advance(10) == 1                           # one step a call
     monkeypatch.setattr(solver_mod, "MULTISTEP_MIN_BLOCKS", 0)
     assert solver_mod.Solver(small).multistep
-    monkeypatch.setattr(solver_mod, "usable_cpus", lambda: 1)
+    monkeypatch.setattr(solver_mod, "usable_cpus", lambda: s.pool_threads - 1)     # more threads than CPUs
     assert not solver_mod.Solver(small).multistep
