@@ -26,7 +26,7 @@ JET = REPO / "configs" / "jet_on_wall.toml"
 #: the jet's thickness in particles, and the wall support fix's threshold: shipped, and eq. (7) as written
 JET_LAYERS = (1, 2, 4, 10)
 JET_SUPPORT = (("shipped", None), ("eq7", "numerics.wall_support_min=0"))
-QUICK_JET = ["numerics.dx=0.01", "output.frame_interval=0.02"]
+QUICK_JET = ["numerics.dx=0.01", "output.frame_interval=0.02", "time.t_end=0.21"]   # to the window's end
 
 
 def _mm(dx: float) -> str:
@@ -67,9 +67,9 @@ def _h_over(r: float) -> tuple[str, ...]:
 
 def hydro_runs(runs: Path, quick: bool, reuse: Reuse, log, dxs=HYDRO_DX, ratios=H_OVER_DX) -> tuple[list, list]:
     """The hydrostatic tank at each spacing (h = dx), and at ORDER_H_DX with each h / dx; quick: one
-    coarse, short run of each kind."""
-    if quick:
-        at_dx = [RunRequest("hydro_quick", HYDRO, tuple(QUICK_HYDRO))]
+    coarse, short run with h = 1.3 dx."""
+    if quick:                             # the h / dx path only (one run cannot give an order in dx)
+        at_dx = []
         at_h = [RunRequest("hydro_quick_h1.3", HYDRO, (*QUICK_HYDRO, *_h_over(1.3)))]
     else:
         at_dx = [RunRequest(f"hydro_{_mm(dx)}", HYDRO, (f"numerics.dx={dx}",)) for dx in dxs]
