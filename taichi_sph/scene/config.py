@@ -696,10 +696,10 @@ def _h_over_dx(n: dict) -> float:
     return r
 
 
-def wall_layers_needed(n: Numerics) -> int:
+def wall_layers_needed(h_over_dx: float) -> int:
     """The fewest dummy layers whose thickness, layers x dx, covers the kernel's support R h: 3 at
     the paper's h = dx, 4 at h = 1.3 dx, 6 at h = 2 dx."""
-    return max(int(math.ceil(KERNEL_RADIUS * n.h_over_dx - 1e-9)), 1)
+    return max(int(math.ceil(KERNEL_RADIUS * h_over_dx - 1e-9)), 1)
 
 
 def _check_wall_layers(n: Numerics) -> None:
@@ -707,7 +707,7 @@ def _check_wall_layers(n: Numerics) -> None:
     thick as the kernel's support, so that a fluid particle at a wall sees dummy particles over the
     whole of its support (a thinner wall leaves a hole in it). At h <= dx the layers stay the
     scene's choice (the paper's 3 cover the support exactly; fewer cut off only the kernel's tail)."""
-    need = wall_layers_needed(n)
+    need = wall_layers_needed(n.h_over_dx)
     if n.h_over_dx > 1.0 and n.wall_layers < need:
         raise ConfigError(f"'numerics.wall_layers' = {n.wall_layers} with 'numerics.h_over_dx' = {n.h_over_dx}: the "
                           f"walls ({n.wall_layers} dx thick) must cover the kernel's support R h = "

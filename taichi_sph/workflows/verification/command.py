@@ -34,8 +34,24 @@ def main(argv=None) -> int:
     log = lambda s: print(s, flush=True)  # noqa: E731
     a.runs.mkdir(parents=True, exist_ok=True)
     energy, waves, films, jets, split = [], [], [], [], None
+    measured: dict[str, dict] = {}
+    l03_runs: list = []
+
+    def energy_of(path) -> dict:
+        """A run's budget and clinging count, measured once (the clinging count reads its frames)."""
+        key = str(Path(path).resolve())
+        if key not in measured:
+            measured[key] = energy_metrics(path)
+        return measured[key]
+
+    def lobovsky_runs() -> list:
+        """lobovsky_03 at each --energy-dx, made or found once for the items that read them."""
+        if not l03_runs:
+            l03_runs.extend(plan.energy_runs(a.runs, a.quick, reuse, log, tuple(a.energy_dx)))
+        return l03_runs
+
     if "energy" in a.only:
-        energy = [energy_metrics(r.path) for r in plan.energy_runs(a.runs, a.quick, reuse, log, tuple(a.energy_dx))]
+        energy = [energy_of(r.path) for r in lobovsky_runs()]
     if "split" in a.only:
         log("[verify] the pressure terms' residual by pair kind (lobovsky_03, float64, brute force)")
         split = plan.pressure_work_split(0.02, 0.1 if a.quick else 0.4)
@@ -50,16 +66,16 @@ def main(argv=None) -> int:
     orders, sens, l06 = {}, [], []
     if "orders" in a.only:
         hyd, hyd_h = plan.hydro_runs(a.runs, a.quick, reuse, log)
-        l03 = plan.energy_runs(a.runs, a.quick, reuse, log, tuple(a.energy_dx))
-        hyd, l03 = [hydro_metrics(r.path) for r in hyd], [dam_break_metrics(r.path) for r in l03]
+        hyd = [hydro_metrics(r.path) for r in hyd]
+        l03 = [dam_break_metrics(r.path, energy_of(r.path)) for r in lobovsky_runs()]
         at = lambda ms: [m for m in ms if abs(m["dx"] - plan.ORDER_H_DX) < 1e-9]  # noqa: E731  (h = dx at that dx)
         orders = {"hydro": hyd, "hydro_h": at(hyd) + [hydro_metrics(r.path) for r in hyd_h], "waves": waves,
-                  "l03": l03, "l03_h": at(l03) + [dam_break_metrics(r.path) for r in plan.h_runs(a.runs, a.quick,
-                                                                                                 reuse, log)]}
+                  "l03": l03, "l03_h": at(l03) + [dam_break_metrics(r.path, energy_of(r.path))
+                                           for r in plan.h_runs(a.runs, a.quick, reuse, log)]}
     if "sensitivity" in a.only:
-        sens = sensitivity_metrics(plan.sensitivity_runs(a.runs, a.quick, reuse, log))
+        sens = sensitivity_metrics(plan.sensitivity_runs(a.runs, a.quick, reuse, log), energy_of)
     if "energy" in a.only and (REPO / "runs" / "validation" / "lobovsky_06" / "run.h5").is_file():
-        l06 = [energy_metrics(REPO / "runs" / "validation" / "lobovsky_06" / "run.h5")]
+        l06 = [energy_of(REPO / "runs" / "validation" / "lobovsky_06" / "run.h5")]
     out = a.out or (a.runs / "report" if a.quick else REPO / "renders" / "verification")
     path = write_report(out, energy, split, waves, films, a.quick, jets, orders, sens, l06)
     print(f"report: {path}")

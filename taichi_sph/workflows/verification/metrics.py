@@ -182,13 +182,14 @@ def hydro_metrics(path) -> dict:
             "wall_s": float(a.get("wall_time_s", math.nan))}
 
 
-def dam_break_metrics(path) -> dict:
+def dam_break_metrics(path, energy: dict | None = None) -> dict:
     """A lobovsky_03 run: the surge front X at the validation's FRONT_T, the phase-one wall force
-    (filtered at the default tau), the energy drift at the end and the clinging particles."""
+    (filtered at the default tau), the energy drift at the end and the clinging particles (from
+    ``energy``, its :func:`energy_metrics` where the caller has them)."""
     from ...analysis.filter import DEFAULT_TAU_T
     from ...analysis.validation import FRONT_T, Signals, front_at, phase_one_force
     sig = Signals.load(path)
-    e = energy_metrics(path)
+    e = energy if energy is not None else energy_metrics(path)
     ph = phase_one_force(sig, DEFAULT_TAU_T)
     return {"path": path, "dx": sig.dx, "h": float(sig.attrs.get("h", sig.dx)), "n_fluid": sig.n_fluid,
             "front_T": tuple(FRONT_T), "X": [float(x) for x in front_at(*sig.front(), FRONT_T)],
@@ -201,7 +202,7 @@ def dam_break_metrics(path) -> dict:
 SENSITIVITY_IMPULSE_T = 0.2
 
 
-def sensitivity_metrics(runs) -> list[dict]:
+def sensitivity_metrics(runs, energy_of=energy_metrics) -> list[dict]:
     """(parameter, value, record) of :func:`plan.sensitivity_runs`, each measured as the validation
     measures a configuration (the peaks filtered alike with Lobovsky's record at 5 ms, the raw
     impulses over SENSITIVITY_IMPULSE_T, the front against Table 1) and as :func:`dam_break_metrics`."""
@@ -217,5 +218,5 @@ def sensitivity_metrics(runs) -> list[dict]:
                     "P": {n: c.diff(n) for n in ("P1", "P2", "P3", "P4")}, "front_rel": c.front_rel,
                     "I": {n: rel(c.impulses[n][SENSITIVITY_IMPULSE_T], exp_imp[n][SENSITIVITY_IMPULSE_T])
                           for n in ("P1", "P2", "P3") if n in c.impulses and n in exp_imp},
-                    **dam_break_metrics(rec.path)})
+                    **dam_break_metrics(rec.path, energy_of(rec.path))})
     return out

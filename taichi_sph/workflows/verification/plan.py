@@ -60,9 +60,9 @@ QUICK_HYDRO = ["time.t_end=0.3", "numerics.dx=0.05"]
 
 
 def _h_over(r: float) -> tuple[str, ...]:
-    from ...scene.config import KERNEL_RADIUS
-    import math
-    return (f"numerics.h_over_dx={r:g}", f"numerics.wall_layers={math.ceil(KERNEL_RADIUS * r - 1e-9)}")
+    """The overrides of h = r dx with the wall layers that cover its support."""
+    from ...scene.config import wall_layers_needed
+    return (f"numerics.h_over_dx={r:g}", f"numerics.wall_layers={wall_layers_needed(r)}")
 
 
 def hydro_runs(runs: Path, quick: bool, reuse: Reuse, log, dxs=HYDRO_DX, ratios=H_OVER_DX) -> tuple[list, list]:
